@@ -1,0 +1,227 @@
+"""Properties of every interpolator over seeded random inputs: boundary values, continuity class,
+derivatives consistent with positions, and limits that hold everywhere, not only at the knots."""
+
+import numpy as np
+import pytest
+
+from trajectory_server.interpolation import METHODS, TrajectoryError, plan
+
+POLYNOMIAL = ("linear", "cubic", "spline", "quintic")
+EPS = 1e-7
+
+
+def random_goal(seed, n=None, j=3):
+    rng = np.random.default_rng(seed)
+    n = n or int(rng.integers(2, 8))
+    q = np.cumsum(rng.normal(size=(n, j)), axis=0)
+    times = np.concatenate([[0], np.cumsum(rng.uniform(0.3, 2.0, size=n - 1))])
+    return rng, q, times
+
+
+def one_sided(traj, t):
+    """Samples just before and just after each time t."""
+    return traj.sample(t - EPS), traj.sample(t + EPS)
+
+
+@pytest.mark.parametrize("method", POLYNOMIAL)
+@pytest.mark.parametrize("seed", range(5))
+def test_knots_are_reached_at_their_times(method, seed):
+    _, q, times = random_goal(seed)
+    traj = plan(q, times, method=method)
+    np.testing.assert_allclose(traj.sample(times)[0], q, rtol=0, atol=1e-9)
+    assert traj.duration == pytest.approx(times[-1])
+
+
+@pytest.mark.parametrize("method", ("cubic", "quintic"))
+def test_given_knot_velocities_and_accelerations_are_met(method):
+    rng, q, times = random_goal(11, n=5)
+    v = rng.normal(size=q.shape)
+    a = rng.normal(size=q.shape) if method == "quintic" else None
+    traj = plan(q, times, method=method, velocities=v, accelerations=a)
+    inner = times[:-1] + EPS * 0  # the start of each segment, and the end of the last one
+    _, qd, qdd = traj.sample(inner)
+    np.testing.assert_allclose(qd, v[:-1], atol=1e-9)
+    (_, qd_left, qdd_left), _ = one_sided(traj, times[1:])
+    np.testing.assert_allclose(qd_left, v[1:], atol=1e-5)
+    if method == "quintic":
+        np.testing.assert_allclose(qdd, a[:-1], atol=1e-9)
+        np.testing.assert_allclose(qdd_left, a[1:], atol=1e-4)
+
+
+@pytest.mark.parametrize("method, smooth_orders", [("linear", 0), ("cubic", 1), ("spline", 2),
+                                                   ("quintic", 2)])
+@pytest.mark.parametrize("seed", range(4))
+def test_continuity_class_at_the_knots(method, smooth_orders, seed):
+    _, q, times = random_goal(seed, n=6)
+    traj = plan(q, times, method=method)
+    before, after = one_sided(traj, times[1:-1])
+    scale = [1, 10, 100]  # what one EPS step of a bounded derivative may change
+    for order in range(3):
+        jump = np.abs(before[order] - after[order]).max()
+        if order <= smooth_orders:
+            assert jump < 1e-4 * scale[order], (order, jump)
+        elif order == smooth_orders + 1:
+            assert jump > 1e-3, (order, jump)  # the next derivative really does jump somewhere
+
+
+def test_lspb_is_c1():
+    _, q, times = random_goal(3, n=5, j=2)
+    traj = plan(q, times, method="lspb", blend_acceleration=200)
+    knots = np.unique(traj.polynomials(0)[0][1:-1])
+    before, after = one_sided(traj, knots)
+    assert np.abs(before[0] - after[0]).max() < 1e-5
+    assert np.abs(before[1] - after[1]).max() < 1e-3
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("synchronize", [True, False])
+def test_sample_agrees_with_finite_differences(method, synchronize):
+    rng, q, _ = random_goal(7, n=5)
+    traj = plan(q, None, method=method, max_velocity=rng.uniform(0.5, 2, 3),
+                max_acceleration=rng.uniform(1, 5, 3), synchronize=synchronize)
+    t = rng.uniform(0, traj.duration, 400)
+    h = 1e-6
+    q0, qd0, qdd0 = traj.sample(t)
+    qp, qdp, _ = traj.sample(t + h)
+    qm, qdm, _ = traj.sample(t - h)
+    near_break = np.zeros(len(t), dtype=bool)
+    for k in range(q.shape[1]):
+        breaks = traj.polynomials(k)[0]
+        near_break |= np.min(np.abs(t[:, None] - breaks[None, :]), axis=1) < 3 * h
+    ok = ~near_break
+    np.testing.assert_allclose(((qp - qm) / (2 * h))[ok], qd0[ok], atol=1e-6)
+    if method != "linear":
+        np.testing.assert_allclose(((qdp - qdm) / (2 * h))[ok], qdd0[ok], atol=1e-4)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("synchronize", [True, False])
+@pytest.mark.parametrize("seed", range(4))
+def test_limits_hold_on_a_dense_grid_when_times_come_from_limits(method, synchronize, seed):
+    rng, q, _ = random_goal(seed)
+    v_max = rng.uniform(0.3, 2.0, q.shape[1])
+    a_max = rng.uniform(0.5, 6.0, q.shape[1])
+    traj = plan(q, None, method=method, max_velocity=v_max, max_acceleration=a_max,
+                synchronize=synchronize)
+    t = np.linspace(-0.1, traj.duration + 0.1, 200001)
+    qs, qd, qdd = traj.sample(t)
+    assert np.all(np.abs(qd).max(axis=0) <= v_max * (1 + 1e-9))
+    if method != "linear":
+        assert np.all(np.abs(qdd).max(axis=0) <= a_max * (1 + 1e-9))
+    np.testing.assert_allclose(qs[-1], q[-1], atol=1e-9)
+    # The exact peaks the trajectory reports agree with the grid.
+    np.testing.assert_allclose(traj.peak_velocity, np.abs(qd).max(axis=0), rtol=1e-4, atol=1e-9)
+
+
+@pytest.mark.parametrize("method, peak_v, peak_a", [("cubic", 1.5, 6.0), ("spline", 1.5, 6.0),
+                                                   ("quintic", 1.875, 10 / np.sqrt(3))])
+def test_two_knot_duration_is_the_exact_minimum(method, peak_v, peak_a):
+    # T = max(peak_v Δ / v, sqrt(peak_a Δ / a)) for each joint; the slowest sets the pace.
+    d = np.array([1.0, 0.2, 3.0])
+    v_max = np.array([2.0, 1.0, 1.0])
+    a_max = np.array([1.0, 5.0, 40.0])
+    traj = plan(np.stack([np.zeros(3), d]), None, method=method, max_velocity=v_max,
+                max_acceleration=a_max)
+    per_joint = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
+    assert traj.duration == pytest.approx(per_joint.max(), rel=1e-12)
+    slowest = np.argmax(per_joint)
+    tight = max(traj.peak_velocity[slowest] / v_max[slowest],
+                traj.peak_acceleration[slowest] / a_max[slowest])
+    assert tight == pytest.approx(1.0, rel=1e-9)
+    free = plan(np.stack([np.zeros(3), d]), None, method=method, max_velocity=v_max,
+                max_acceleration=a_max, synchronize=False)
+    np.testing.assert_allclose(free.knot_times[-1], per_joint, rtol=1e-12)
+
+
+@pytest.mark.parametrize("d, duration", [(5.0, 5.0 / 1.0 + 1.0 / 2.0),  # cruises at v
+                                         (0.2, 2 * np.sqrt(0.2 / 2.0))])  # triangular
+def test_two_knot_lspb_minimum_time(d, duration):
+    traj = plan([0.0, d], None, method="lspb", max_velocity=1.0, max_acceleration=2.0)
+    assert traj.duration == pytest.approx(duration, rel=1e-12)
+    assert traj.peak_velocity[0] == pytest.approx(min(1.0, np.sqrt(d * 2.0)), rel=1e-9)
+
+
+def test_linear_minimum_time_from_velocity_alone():
+    traj = plan([[0, 0], [2, -1]], None, method="linear", max_velocity=[1, 4])
+    assert traj.duration == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("method", ("cubic", "spline", "quintic", "lspb"))
+def test_on_limit_scale_stretches_uniformly_by_the_smallest_factor(method):
+    _, q, times = random_goal(21, n=4, j=2)
+    v_max, a_max = np.array([0.4, 0.5]), np.array([0.8, 1.0])
+    traj = plan(q, times, method=method, max_velocity=v_max, max_acceleration=a_max)
+    assert traj.time_scale > 1
+    np.testing.assert_allclose(traj.knot_times[:, 0], times * traj.time_scale, rtol=1e-12)
+    t = np.linspace(0, traj.duration, 100001)
+    _, qd, qdd = traj.sample(t)
+    v_ratio = np.abs(qd).max(axis=0) / v_max
+    a_ratio = np.abs(qdd).max(axis=0) / a_max
+    assert np.all(v_ratio <= 1 + 1e-9) and np.all(a_ratio <= 1 + 1e-9)
+    if method != "lspb":  # the smallest stretch: some limit is reached
+        assert max(v_ratio.max(), a_ratio.max()) > 0.999
+    else:  # LSPB keeps its blend acceleration: its velocity limit is the binding one
+        assert v_ratio.max() > 0.999
+
+
+def test_on_limit_scale_scales_given_velocities_and_accelerations():
+    q = np.array([[0.0], [1.0], [3.0]])
+    v = np.array([[0.0], [2.0], [0.0]])
+    a = np.array([[0.0], [1.0], [0.0]])
+    traj = plan(q, [0, 1, 2], method="quintic", velocities=v, accelerations=a,
+                max_velocity=1.0, max_acceleration=100)
+    k = traj.time_scale
+    assert k > 1
+    _, qd, qdd = traj.sample([k * 1.0])
+    assert qd[0, 0] == pytest.approx(2.0 / k, rel=1e-9)
+    assert qdd[0, 0] == pytest.approx(1.0 / k**2, rel=1e-9)
+
+
+def test_on_limit_reject_names_joint_segment_peak_and_limit():
+    q = np.array([[0.0, 0.0], [0.1, 2.0], [0.2, 2.5]])
+    with pytest.raises(TrajectoryError) as error:
+        plan(q, [0, 1, 2], method="quintic", max_velocity=[1.0, 1.0], on_limit="reject")
+    e = error.value
+    assert (e.reason, e.joint, e.index, e.limit) == ("velocity_limit", 1, 0, 1.0)
+    assert e.value > 1.0 and "joint 1" in str(e) and "segment 0" in str(e)
+    # A peak between the knots counts, even where every knot velocity is within the limit.
+    with pytest.raises(TrajectoryError) as error:
+        plan([[0.0], [1.0]], [0, 1], method="cubic", max_velocity=1.4, on_limit="reject")
+    assert error.value.value == pytest.approx(1.5)
+    with pytest.raises(TrajectoryError) as error:
+        plan([[0.0], [1.0]], [0, 1], method="cubic", max_acceleration=5.9, on_limit="reject")
+    assert error.value.reason == "acceleration_limit" and error.value.value == pytest.approx(6)
+
+
+def test_non_synchronized_joints_arrive_on_their_own_and_hold():
+    q = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [2.0, 0.0, 0.0]])
+    traj = plan(q, None, method="quintic", max_velocity=1.0, max_acceleration=2.0,
+                synchronize=False)
+    arrivals = traj.knot_times[-1]
+    assert arrivals[0] > arrivals[1] > arrivals[2]
+    assert traj.duration == pytest.approx(arrivals[0])
+    t = np.array([arrivals[1], (arrivals[1] + arrivals[0]) / 2])
+    qs, qd, qdd = traj.sample(t)
+    np.testing.assert_allclose(qs[:, 1], 0.0, atol=1e-12)
+    assert np.all(qd[:, 1] == 0) and np.all(qdd[:, 1] == 0)
+    assert abs(qd[1, 0]) > 0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_sampling_order_does_not_matter(method):
+    rng, q, times = random_goal(4, n=30)
+    traj = plan(q, times, method=method, blend_acceleration=500 if method == "lspb" else None)
+    t = np.linspace(-1, times[-1] + 1, 5000)
+    shuffled = rng.permutation(len(t))
+    for a, b in zip(traj.sample(t), traj.sample(t[shuffled])):
+        np.testing.assert_allclose(a[shuffled], b, rtol=0, atol=1e-12)
+    for a, b in zip(traj.sample(t[:5]), traj.sample(t)):  # the small-batch path
+        np.testing.assert_allclose(a, b[:5], rtol=0, atol=1e-12)
+
+
+def test_before_start_is_the_start_state_and_after_end_the_goal_at_rest():
+    _, q, times = random_goal(9, n=3)
+    traj = plan(q, times, method="quintic")
+    qs, qd, qdd = traj.sample([-5.0, times[-1], times[-1] + 5])
+    np.testing.assert_allclose(qs, [q[0], q[-1], q[-1]], atol=1e-12)
+    assert np.all(qd == 0) and np.all(qdd[1:] == 0)

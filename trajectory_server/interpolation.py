@@ -1,0 +1,467 @@
+"""plan(): waypoints and durations -> a smooth joint trajectory that respects velocity and
+acceleration limits. The one place where interpolation happens; numpy and scipy only.
+
+Units: radians and seconds (the core itself would work in any consistent units).
+
+Timing
+------
+* ``times`` given: the knots are reached at those times. If a limit is exceeded anywhere (the
+  exact peaks inside every segment are checked, not only the knots), ``on_limit="reject"`` raises
+  and ``on_limit="scale"`` stretches the time *uniformly* by the smallest factor k that fits
+  (``Trajectory.time_scale``); given knot velocities become v/k and accelerations a/k^2, so the
+  path keeps its shape. For the polynomial methods the peaks then scale exactly as 1/k and 1/k^2,
+  so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step; LSPB keeps its blend acceleration,
+  so k is found by a short fixed-point iteration. LSPB blends that do not fit the given times
+  raise (naming the smallest acceleration that fits) when blend_acceleration was given, or with
+  on_limit="reject"; when they run at max_acceleration, "scale" stretches the time to fit them.
+* ``times=None``: each segment starts from the exact rest-to-rest minimum time of the method for
+  its slowest joint (linear: d/v; cubic and spline: max(1.5 d/v, sqrt(6 d/a)); quintic:
+  max(1.875 d/v, sqrt((10/sqrt 3) d/a)); LSPB: d/v + v/a, or 2 sqrt(d/a) when it cannot reach v).
+  Where the segments couple (via velocities that are not zero, the spline, LSPB blends), the
+  whole trajectory is then stretched uniformly, as above, until every limit holds. For two knots,
+  and for stop-at-every-knot timing, the result is the exact minimum. A segment in which no joint
+  moves lasts MIN_SEGMENT_DURATION.
+* ``synchronize=True`` is the lecture's normalized movement: one set of knot times for all joints,
+  set by the slowest. ``synchronize=False`` is its non-normalized movement: each joint gets its
+  own knot times (and its own stretch), arrives on its own and holds; ``duration`` is the longest.
+
+Limits hold to a relative 1e-12 (floating point); an infinite limit means unlimited.
+"""
+
+from functools import cached_property
+
+import numpy as np
+
+from . import lspb
+from .errors import TrajectoryError
+from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
+                         heuristic_via_velocities, peak_abs, quintic_coefficients,
+                         spline_via_velocities)
+
+__all__ = ["plan", "Trajectory", "TrajectoryError", "METHODS"]
+
+METHODS = ("linear", "cubic", "spline", "quintic", "lspb")
+MIN_SEGMENT_DURATION = 1e-3
+"""Seconds given to a segment in which no joint moves, when the times come from the limits."""
+DEFAULT_BLEND_FACTOR = 1.5
+"""LSPB with neither blend_acceleration nor max_acceleration: each joint blends at this multiple
+of the smallest acceleration with which its blends fit the given times."""
+_LIMIT_TOLERANCE = 1e-12
+_MAX_STRETCH_ITERATIONS = 100
+_REST_TO_REST_PEAKS = {  # method: (peak velocity, peak acceleration) of a unit move in unit time
+    "cubic": (1.5, 6.0),
+    "spline": (1.5, 6.0),
+    "quintic": (1.875, 10.0 / np.sqrt(3.0)),
+}
+
+
+class Trajectory:
+    """A planned trajectory of J joints. Radians and seconds.
+
+    duration: seconds until the last joint arrives. time_scale: 1.0, or the uniform stretch that
+    on_limit="scale" (or the limit fit of times=None with coupled segments) applied; with
+    synchronize=False, the largest of the joints'. knot_times (N', J): when each joint passes
+    each knot (N' = 2N-2 with LSPB pseudo via points, whose original waypoints are reached at
+    their own given times). peak_velocity, peak_acceleration (J,): the exact peaks of |qd| and |qdd|.
+    """
+
+    def __init__(self, method, polynomial, knot_positions, knot_times, time_scale):
+        self.method = method
+        self._polynomial = polynomial
+        self.knot_positions = knot_positions
+        self.knot_times = knot_times
+        self.time_scale = time_scale
+        self.duration = float(knot_times[-1].max())
+
+    @cached_property
+    def _peaks(self):
+        velocity, acceleration = self._polynomial.peaks()
+        return velocity.max(axis=0), acceleration.max(axis=0)
+
+    @property
+    def peak_velocity(self):
+        return self._peaks[0]
+
+    @property
+    def peak_acceleration(self):
+        return self._peaks[1]
+
+    def sample(self, t):
+        """Position, velocity and acceleration at times t (K,) seconds, each (K, J).
+
+        Before 0: the start state. From a joint's arrival on (``duration`` when synchronized):
+        its final position, velocity 0, acceleration 0.
+        """
+        out = self._polynomial.sample(np.atleast_1d(np.asarray(t, dtype=float)))
+        return out[:, 0], out[:, 1], out[:, 2]
+
+    def polynomials(self, joint):
+        """(breaks (M+1,), coefficients (M, D+1)) of one joint's position: on [breaks[m],
+        breaks[m+1]] it is sum_k coefficients[m, k] (t - breaks[m])**k."""
+        return self._polynomial.breaks, self._polynomial.position[:, joint, :]
+
+
+def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
+         via_velocities="heuristic", blend_acceleration=None, pass_through=False,
+         max_velocity=None, max_acceleration=None, on_limit="scale", synchronize=True):
+    """Plan a trajectory through knots. Radians and seconds.
+
+    positions (N, J), N >= 2 knots, the start first (a 1-D array is one joint). times (N,)
+    time_from_start, from 0, strictly increasing, or None to take the times from the limits.
+    method: "linear" (velocity piecewise constant, discontinuous at the knots; acceleration
+    reported as 0), "cubic" (a cubic per segment, position and velocity at both ends), "spline"
+    (cubic spline, continuous acceleration, clamped end velocities), "quintic" (position, velocity
+    and acceleration at both ends) or "lspb" (linear segments with parabolic blends).
+    velocities (N, J): knot velocities (cubic, quintic; for spline only the end rows, the interior
+    rows must be 0). Without them the ends are at rest and the via velocities are the lecture's
+    heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot accelerations (quintic;
+    otherwise 0). blend_acceleration: LSPB |acceleration| (J,) or scalar, default max_acceleration,
+    else DEFAULT_BLEND_FACTOR times the smallest that fits. pass_through: LSPB pseudo via points so
+    that every waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,)
+    or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
+    synchronize: all joints start and stop together. See the module docstring for the timing.
+    Raises TrajectoryError for input that cannot be planned.
+    """
+    q = _knots(positions)
+    n, j = q.shape
+    if method not in METHODS:
+        raise TrajectoryError(f"method: unknown interpolator {method!r}; use one of "
+                              f"{', '.join(METHODS)}", field="method", value=method)
+    if via_velocities not in ("heuristic", "zero"):
+        raise TrajectoryError(f"via_velocities: {via_velocities!r} is neither 'heuristic' nor "
+                              f"'zero'", field="via_velocities", value=via_velocities)
+    if on_limit not in ("scale", "reject"):
+        raise TrajectoryError(f"on_limit: {on_limit!r} is neither 'scale' nor 'reject'",
+                              field="on_limit", value=on_limit)
+    v_max = _limit(max_velocity, j, "max_velocity")
+    a_max = _limit(max_acceleration, j, "max_acceleration")
+    v_knots = _knot_values(velocities, q.shape, "velocities")
+    a_knots = _knot_values(accelerations, q.shape, "accelerations")
+    _check_method_inputs(method, v_knots, a_knots, pass_through)
+
+    blend = None
+    if method == "lspb":
+        blend = a_max if blend_acceleration is None else _limit(blend_acceleration, j,
+                                                                "blend_acceleration")
+        over = np.flatnonzero(blend > a_max * (1 + _LIMIT_TOLERANCE))
+        if len(over):
+            k = int(over[0])
+            raise TrajectoryError(
+                f"blend_acceleration: joint {k}: {blend[k]:.6g} rad/s^2 exceeds max_acceleration "
+                f"{a_max[k]:.6g} rad/s^2", reason="acceleration_limit",
+                field="blend_acceleration", joint=k, value=float(blend[k]), limit=float(a_max[k]))
+
+    if times is None:
+        durations = _durations_from_limits(method, q, v_max, blend if method == "lspb" else a_max,
+                                           synchronize)
+    else:
+        durations = np.repeat(np.diff(_times(times, n))[:, None], j, axis=1)
+
+    build = _LSPB(q, blend, pass_through, via_velocities) if method == "lspb" else \
+        _Polynomial(method, q, v_knots, a_knots, via_velocities)
+    stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
+
+    def fits(scale):
+        candidate = build(durations * scale, scale)
+        ratio = _stretch_ratio(candidate, v_max, a_max, stretch_blends)
+        ok = ratio <= 1 + _LIMIT_TOLERANCE
+        return candidate, ratio, (np.full(j, ok.all()) if synchronize else ok)
+
+    scale, misfit = np.ones(j), np.zeros(j)  # misfit: the largest scale known not to fit
+    for _ in range(_MAX_STRETCH_ITERATIONS):
+        candidate, ratio, ok = fits(scale)
+        if ok.all():
+            break
+        if times is not None and on_limit == "reject":
+            _raise_limit(candidate, v_max, a_max)
+        misfit = np.where(ok, misfit, scale)
+        step = np.maximum(ratio, 1 + 1e-9) if not synchronize else max(ratio.max(), 1 + 1e-9)
+        scale = np.where(ok, scale, scale * step)
+    else:  # pragma: no cover - every stretch above shrinks the ratio like 1/k
+        raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
+    if method == "lspb" and np.any(misfit > 0):
+        # Its peaks do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
+        while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
+            mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
+            _, _, ok = fits(mid)
+            scale, misfit = np.where(ok, mid, scale), np.where(ok, misfit, mid)
+        candidate, _, _ = fits(scale)
+    return Trajectory(method, candidate.make_polynomial(), candidate.knot_positions,
+                      candidate.knot_times, float(scale.max()))
+
+
+# --- input ---------------------------------------------------------------------------------------
+
+def _knots(positions):
+    q = np.asarray(positions, dtype=float)
+    if q.ndim == 1:
+        q = q[:, None]
+    if q.ndim != 2:
+        raise TrajectoryError(f"positions: expected an (N, J) array, got shape {q.shape}",
+                              field="positions")
+    if q.shape[0] < 2:
+        raise TrajectoryError(f"positions: need at least 2 knots (the start and a goal), got "
+                              f"{q.shape[0]}", field="positions", value=q.shape[0])
+    if q.shape[1] < 1:
+        raise TrajectoryError("positions: no joints", field="positions")
+    _check_finite(q, "positions")
+    return q
+
+
+def _check_finite(values, field):
+    bad = np.argwhere(~np.isfinite(values))
+    if len(bad):
+        where = tuple(int(i) for i in bad[0])
+        knot, joint = (where + (None,))[:2]
+        at = f"knot {knot}" + (f", joint {joint}" if joint is not None else "")
+        raise TrajectoryError(f"{field}: {at}: {values[where]} is not finite", field=field,
+                              index=knot, joint=joint, value=float(values[where]))
+
+
+def _times(times, n):
+    t = np.asarray(times, dtype=float)
+    if t.shape != (n,):
+        raise TrajectoryError(f"times: expected {n} values (one per knot), got shape {t.shape}",
+                              field="times")
+    _check_finite(t, "times")
+    if t[0] != 0.0:
+        raise TrajectoryError(f"times: knot 0: must be 0 (the start), got {t[0]}", field="times",
+                              index=0, value=float(t[0]))
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0)) + 1
+        raise TrajectoryError(f"times: knot {i}: {t[i]} s is not after knot {i - 1} ({t[i - 1]} s);"
+                              f" times must increase strictly", field="times", index=i,
+                              value=float(t[i]))
+    return t
+
+
+def _knot_values(values, shape, field):
+    if values is None:
+        return None
+    v = np.asarray(values, dtype=float)
+    if v.ndim == 1 and shape[1] == 1:
+        v = v[:, None]
+    if v.shape != shape:
+        raise TrajectoryError(f"{field}: expected shape {shape} (knots, joints) like positions, got"
+                              f" {v.shape}", field=field)
+    _check_finite(v, field)
+    return v
+
+
+def _limit(value, j, field):
+    """(J,) limit from a scalar or (J,) array; None means unlimited (inf)."""
+    if value is None:
+        return np.full(j, np.inf)
+    v = np.asarray(value, dtype=float)
+    if v.ndim == 0:
+        v = np.full(j, float(v))
+    if v.shape != (j,):
+        raise TrajectoryError(f"{field}: expected one value or {j} (one per joint), got shape "
+                              f"{v.shape}", field=field)
+    bad = np.flatnonzero(np.isnan(v) | (v <= 0))
+    if len(bad):
+        k = int(bad[0])
+        raise TrajectoryError(f"{field}: joint {k}: {v[k]} must be positive (inf for unlimited)",
+                              field=field, joint=k, value=float(v[k]))
+    return v
+
+
+def _check_method_inputs(method, v_knots, a_knots, pass_through):
+    if v_knots is not None and method in ("linear", "lspb"):
+        raise TrajectoryError(f"velocities: method {method!r} does not take knot velocities",
+                              field="velocities")
+    if a_knots is not None and method != "quintic":
+        raise TrajectoryError(f"accelerations: method {method!r} does not take knot "
+                              f"accelerations (only quintic does)", field="accelerations")
+    if method == "spline" and v_knots is not None and np.any(v_knots[1:-1] != 0):
+        i, k = (int(x) for x in np.argwhere(v_knots[1:-1] != 0)[0])
+        raise TrajectoryError(f"velocities: knot {i + 1}, joint {k}: the spline sets interior "
+                              f"velocities itself for continuous acceleration; give only the end "
+                              f"rows (interior rows 0)", field="velocities", index=i + 1, joint=k)
+    if pass_through and method != "lspb":
+        raise TrajectoryError(f"pass_through: only for lspb (method {method!r} passes through "
+                              f"every knot already)", field="pass_through")
+
+
+def _durations_from_limits(method, q, v_max, a_max, synchronize):
+    """Per-segment rest-to-rest minimum durations (N-1, J) of each joint (or of the slowest)."""
+    if np.all(np.isinf(v_max)):
+        raise TrajectoryError("max_velocity: times=None needs velocity limits to take the time "
+                              "from", reason="missing_limit", field="max_velocity")
+    if method != "linear" and np.all(np.isinf(a_max)):
+        field = "max_acceleration (or blend_acceleration)" if method == "lspb" else \
+            "max_acceleration"
+        raise TrajectoryError(f"{field}: times=None with method {method!r} needs acceleration "
+                              f"limits to take the time from", reason="missing_limit",
+                              field="max_acceleration")
+    d = np.abs(np.diff(q, axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if method == "linear":
+            h = d / v_max
+        elif method == "lspb":
+            cruise = d >= v_max**2 / a_max
+            h = np.where(cruise, d / v_max + v_max / a_max, 2.0 * np.sqrt(d / a_max))
+        else:
+            peak_v, peak_a = _REST_TO_REST_PEAKS[method]
+            h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
+    h = np.where(d == 0, 0.0, h)
+    if synchronize:
+        h = np.repeat(h.max(axis=1, keepdims=True), q.shape[1], axis=1)
+    unbounded = np.argwhere((d > 0) & ~(h > 0))
+    if len(unbounded):
+        i, k = (int(x) for x in unbounded[0])
+        raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a finite "
+                              f"limit to time a joint that moves", reason="missing_limit",
+                              field="max_velocity", index=i, joint=k)
+    return np.maximum(h, MIN_SEGMENT_DURATION)
+
+
+# --- the methods: each builds a candidate for knot durations (N-1, J) and a time stretch (J,) ----
+
+class _Candidate:
+    """One build for given durations: the knots it passes, its exact peaks per segment, for LSPB
+    how its blends fit, and how to make its PiecewisePolynomial once it is chosen."""
+
+    def __init__(self, knot_positions, durations, peaks, make_polynomial, blend_stretch=None,
+                 raise_if_infeasible=None):
+        self.knot_positions = knot_positions
+        self.knot_times = np.concatenate([np.zeros((1, durations.shape[1])),
+                                          np.cumsum(durations, axis=0)])
+        self._peaks = peaks                           # () -> |v|, |a| peaks, (segments, J) each
+        self.make_polynomial = make_polynomial
+        self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
+        self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
+
+    @cached_property
+    def peaks(self):
+        return self._peaks()
+
+
+class _Polynomial:
+    """linear, cubic, spline and quintic: one polynomial per segment."""
+
+    def __init__(self, method, q, v_knots, a_knots, via_velocities):
+        self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
+        self.via_velocities = via_velocities
+
+    def __call__(self, h, scale):
+        q, method = self.q, self.method
+        if method == "linear":
+            coeffs = np.stack([q[:-1], np.diff(q, axis=0) / h], axis=-1)
+        else:
+            v = self._knot_velocities(h, scale)
+            if method == "quintic":
+                a = np.zeros_like(q) if self.a_knots is None else self.a_knots / scale**2
+                coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
+            else:
+                coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
+        def peaks():
+            velocity = derivative(coeffs)
+            return peak_abs(velocity, h), peak_abs(derivative(velocity), h)
+
+        return _Candidate(q, h, peaks, lambda: _polynomial(coeffs, h, q[-1]))
+
+    def _knot_velocities(self, h, scale):
+        q, given = self.q, self.v_knots
+        v = np.zeros_like(q) if given is None else given / scale
+        if len(q) > 2:
+            if self.method == "spline":
+                v[1:-1] = spline_via_velocities(q, h, v[0], v[-1])
+            elif given is None and self.via_velocities == "heuristic":
+                v[1:-1] = heuristic_via_velocities(q, h)
+        return v
+
+
+class _LSPB:
+    """Linear segments with parabolic blends, optionally through pseudo via points."""
+
+    def __init__(self, q, blend, pass_through, via_velocities):
+        self.q, self.blend = q, blend
+        self.pass_through, self.via_velocities = pass_through, via_velocities
+
+    def __call__(self, h, scale):
+        q, must_contain = self.q, None
+        if self.pass_through and len(q) > 2:
+            t = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(h, axis=0)])
+            via = heuristic_via_velocities(q, h) if self.via_velocities == "heuristic" else \
+                np.zeros_like(q[1:-1])
+            q, t, must_contain = lspb.pseudo_via_points(q, t, via)
+            h = np.diff(t, axis=0)
+        blend = self.blend
+        if not np.all(np.isfinite(blend)):  # neither blend_acceleration nor max_acceleration
+            blend = np.where(np.isfinite(blend), blend, [
+                DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
+                for k in range(q.shape[1])])
+        b = lspb.blends(q, h, blend)
+        stretch = lspb.stretch_needed(b, h, must_contain)
+
+        def make_polynomial():
+            durations, acc = lspb.piece_profile(b)
+            return PiecewisePolynomial.from_joints(*zip(*[
+                _constant_acceleration_pieces(q[0, k], durations[:, k], acc[:, k])
+                for k in range(q.shape[1])]), q[-1])
+
+        def peaks():
+            return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
+
+        return _Candidate(q, h, peaks, make_polynomial, stretch,
+                          lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
+
+
+def _constant_acceleration_pieces(q0, durations, accelerations):
+    """One joint from rest at q0 through pieces of constant acceleration: (breaks, coefficients)."""
+    durations = np.maximum(durations, 0.0)  # rounding noise only: larger overlaps were rejected
+    v = np.concatenate([[0.0], np.cumsum(accelerations * durations)])
+    p = q0 + np.concatenate([[0.0], np.cumsum(v[:-1] * durations + 0.5 * accelerations
+                                              * durations**2)])
+    coeffs = np.stack([p[:-1], v[:-1], 0.5 * accelerations], axis=-1)
+    return np.concatenate([[0.0], np.cumsum(durations)]), coeffs
+
+
+def _polynomial(coeffs, h, q_final):
+    """Segments (N-1, J, D+1) with durations (N-1, J) as one PiecewisePolynomial."""
+    breaks = np.concatenate([np.zeros((1, h.shape[1])), np.cumsum(h, axis=0)])
+    return PiecewisePolynomial.from_joints(list(breaks.T), list(coeffs.transpose(1, 0, 2)),
+                                           q_final)
+
+
+# --- limits ----------------------------------------------------------------------------------------
+
+def _stretch_ratio(candidate, v_max, a_max, stretch_blends):
+    """Per joint: the stretch of time that would bring its peaks to the limits (<= 1: it fits).
+
+    For the polynomial methods, peaks scale as 1/k (velocity) and 1/k^2 (acceleration); LSPB keeps
+    its blend acceleration (checked against the limit up front), so only velocity and the fit of
+    its blends count there. Blends that do not fit raise unless `stretch_blends` (the times come
+    from the limits, or the blends run at max_acceleration and on_limit is "scale").
+    """
+    blend_stretch = candidate.blend_stretch
+    if blend_stretch is not None and np.any(blend_stretch > 1 + _LIMIT_TOLERANCE):
+        if not stretch_blends:
+            candidate.raise_if_infeasible()
+        return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
+    if np.all(np.isinf(v_max)) and np.all(np.isinf(a_max)):
+        return np.zeros(len(v_max))
+    peak_v, peak_a = candidate.peaks
+    ratio = (peak_v / v_max).max(axis=0)
+    if blend_stretch is None:
+        ratio = np.maximum(ratio, np.sqrt(peak_a / a_max).max(axis=0))
+    return ratio
+
+
+def _raise_limit(candidate, v_max, a_max):
+    """on_limit='reject': name the worst segment and joint, its peak and the limit."""
+    for quantity, peak, limit in zip(("velocity", "acceleration"), candidate.peaks,
+                                     (v_max, a_max)):
+        excess = peak / limit
+        if np.any(excess > 1 + _LIMIT_TOLERANCE):
+            i, k = (int(x) for x in np.unravel_index(np.argmax(excess), excess.shape))
+            unit = "rad/s" if quantity == "velocity" else "rad/s^2"
+            where = f"segment {i} (knots {i}->{i + 1})" if quantity == "velocity" or \
+                candidate.blend_stretch is None else f"knot {i}"
+            raise TrajectoryError(
+                f"max_{quantity}: {where}, joint {k}: peak |{quantity}| {peak[i, k]:.6g} {unit} "
+                f"exceeds the limit {limit[k]:.6g} {unit} (on_limit='reject')",
+                reason=f"{quantity}_limit", field=f"max_{quantity}", index=i, joint=k,
+                value=float(peak[i, k]), limit=float(limit[k]))

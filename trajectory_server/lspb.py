@@ -1,0 +1,176 @@
+"""Linear segments with parabolic blends (LSPB), as the lecture derives them.
+
+Radians and seconds. Arrays are (knots or segments, joints). numpy only; no ROS imports.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TrajectoryError
+
+PSEUDO_VIA_FRACTION = 0.25
+"""Pseudo via points sit this fraction of the shorter neighbouring segment before and after the
+waypoint they replace (see `pseudo_via_points`)."""
+
+
+@dataclass(frozen=True)
+class Blends:
+    """The lecture's multi-segment quantities, per joint.
+
+    accelerations (N, J): signed blend accelerations; blend_times (N, J): t_k, the duration of the
+    blend at knot k; velocities (N-1, J): the slopes of the linear parts; linear_times (N-1, J):
+    t_jk, the duration of each linear part. NaN marks a blend that is impossible (see `problems`).
+    """
+
+    accelerations: np.ndarray
+    blend_times: np.ndarray
+    velocities: np.ndarray
+    linear_times: np.ndarray
+
+
+def blends(positions, durations, acceleration):
+    """Blend times, slopes and linear times for knots (N, J), durations (N-1, J) and |acceleration| (J,).
+
+    Two knots (lecture, single segment): t_b = T/2 - sqrt(a^2 T^2 - 4 a |dq|) / (2a), the blends
+    taking the sign of dq, so that 75 -> 15 works as 15 -> 75 does.
+    More knots (lecture, several segments):
+      first:    a_1 = SGN(q_2 - q_1)|a|,  t_1 = t_d12 - sqrt(t_d12^2 - 2 (q_2 - q_1)/a_1),
+                v_12 = (q_2 - q_1) / (t_d12 - t_1/2),  t_12 = t_d12 - t_1 - t_2/2;
+      interior: v_jk = (q_k - q_j)/t_djk,  a_k = SGN(v_kl - v_jk)|a|,  t_k = (v_kl - v_jk)/a_k,
+                t_jk = t_djk - (t_j + t_k)/2;
+      last:     a_n = SGN(q_{n-1} - q_n)|a|,  t_n = t_d - sqrt(t_d^2 + 2 (q_n - q_{n-1})/a_n),
+                v = (q_n - q_{n-1}) / (t_d - t_n/2),  t_(n-1)n = t_d - t_n - t_{n-1}/2.
+    """
+    q = np.asarray(positions, dtype=float)
+    td = np.asarray(durations, dtype=float)
+    a = np.broadcast_to(np.asarray(acceleration, dtype=float), q.shape[1:])
+    dq = np.diff(q, axis=0)
+    n = q.shape[0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if n == 2:
+            T, d = td[0], np.abs(dq[0])
+            tb = np.where(d > 0, T / 2 - np.sqrt(a * a * T * T - 4 * a * d) / (2 * a), 0.0)
+            sign = np.sign(dq[0])
+            return Blends(accelerations=np.stack([sign * a, -sign * a]),
+                          blend_times=np.stack([tb, tb]),
+                          velocities=(sign * a * tb)[None],
+                          linear_times=(T - 2 * tb)[None])
+        velocities = dq / td
+        acc = np.empty_like(q)
+        tk = np.empty_like(q)
+        acc[0] = np.sign(dq[0]) * a
+        tk[0] = _end_blend_time(td[0], dq[0], acc[0])
+        velocities[0] = np.where(tk[0] > 0, dq[0] / (td[0] - tk[0] / 2), 0.0)
+        acc[-1] = np.sign(-dq[-1]) * a
+        tk[-1] = _end_blend_time(td[-1], -dq[-1], acc[-1])
+        velocities[-1] = np.where(tk[-1] > 0, dq[-1] / (td[-1] - tk[-1] / 2), 0.0)
+        change = np.diff(velocities, axis=0)
+        acc[1:-1] = np.sign(change) * a
+        tk[1:-1] = np.where(change != 0, change / acc[1:-1], 0.0)
+    linear = td - (tk[:-1] + tk[1:]) / 2
+    linear[0] -= tk[0] / 2
+    linear[-1] -= tk[-1] / 2
+    return Blends(accelerations=acc, blend_times=tk, velocities=velocities, linear_times=linear)
+
+
+def _end_blend_time(td, dq, signed_acc):
+    """t = t_d - sqrt(t_d^2 - 2 dq / a): the first-segment formula, and with dq = q_{n-1} - q_n the
+    last one's."""
+    return np.where(dq != 0, td - np.sqrt(td * td - 2 * dq / np.where(dq != 0, signed_acc, 1.0)),
+                    0.0)
+
+
+def stretch_needed(b, durations, must_contain=None):
+    """How much longer each segment would have to be for the blends to fit, (N-1, J), > 1 where they don't.
+
+    An impossible first or last blend (t_d^2 < 2|dq|/|a|) counts as infinitely short. An overlap
+    (negative linear time) needs the blends' share t_d - t_lin to fit in t_d; blend times shrink as
+    the times stretch, so sqrt of that ratio is the factor to try. `must_contain` (bool (N-1,)) marks
+    the segments between pseudo via points, whose linear part must contain their midpoint.
+    """
+    share = durations - b.linear_times
+    with np.errstate(invalid="ignore"):
+        need = np.sqrt(np.where(durations > 0, share / durations, np.inf))
+    if must_contain is not None:
+        left, right = b.blend_times[:-1], b.blend_times[1:]
+        half = np.maximum(left, right) / durations
+        need = np.where(must_contain[:, None], np.fmax(need, np.sqrt(half)), need)
+    need = np.where(np.isnan(b.blend_times[:-1]) | np.isnan(b.blend_times[1:]), np.inf, need)
+    return np.where(np.isnan(need), np.inf, need)
+
+
+def problems(b, durations, must_contain=None):
+    """The (segment, joint) pairs whose blends do not fit, as boolean (N-1, J)."""
+    return stretch_needed(b, durations, must_contain) > 1.0 + 1e-12
+
+
+def minimum_acceleration(positions, durations, joint, must_contain=None):
+    """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits."""
+    q, td = positions[:, [joint]], durations[:, [joint]]
+
+    def fits(a):
+        return not problems(blends(q, td, a), td, must_contain).any()
+
+    hi = 1.0
+    while not fits(hi):
+        hi *= 2.0
+    lo = 0.0
+    while hi - lo > 1e-9 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+    return hi
+
+
+def raise_if_infeasible(b, positions, durations, acceleration, must_contain=None):
+    """Raise TrajectoryError naming the first segment and joint whose blends do not fit, and the
+    minimum acceleration that would make them fit."""
+    bad = problems(b, durations, must_contain)
+    if not bad.any():
+        return
+    segment, joint = (int(i) for i in np.argwhere(bad)[0])
+    a = float(np.broadcast_to(acceleration, positions.shape[1:])[joint])
+    needed = minimum_acceleration(positions, durations, joint, must_contain)
+    first_or_last = segment in (0, len(durations) - 1) and np.isnan(
+        b.blend_times[segment if segment == 0 else segment + 1, joint])
+    what = "the end blend is impossible (t_d^2 < 2|dq|/|a|)" if first_or_last else \
+        "the blends overlap (negative linear time)"
+    raise TrajectoryError(
+        f"blend_acceleration: segment {segment} (knots {segment}->{segment + 1}), joint {joint}: "
+        f"|acceleration| {a:.6g} rad/s^2 is infeasible: {what}; the minimum that works for this "
+        f"joint is {needed:.6g} rad/s^2",
+        reason="infeasible_blend", field="blend_acceleration", index=segment, joint=joint,
+        value=a, limit=needed)
+
+
+def pseudo_via_points(positions, times, via_velocities):
+    """Replace each interior waypoint q_i (reached at t_i) by two pseudo via points
+    q_i -/+ v_i*delta at t_i -/+ delta, delta = PSEUDO_VIA_FRACTION * min(neighbouring durations).
+
+    The straight line between them passes through q_i at t_i, the midpoint of their segment, so as
+    long as their blends leave that midpoint on the linear part, the trajectory goes exactly
+    through q_i at its own time t_i, with velocity v_i (the lecture's "pseudo via points").
+    positions/times (N, J), via_velocities (N-2, J). Returns positions, times (2N-2, J) and the
+    boolean (2N-3,) marking the segments that must contain their midpoint.
+    """
+    durations = np.diff(times, axis=0)
+    delta = PSEUDO_VIA_FRACTION * np.minimum(durations[:-1], durations[1:])
+    inner_q, inner_t = positions[1:-1], times[1:-1]
+    new_q = np.stack([inner_q - via_velocities * delta, inner_q + via_velocities * delta], axis=1)
+    new_t = np.stack([inner_t - delta, inner_t + delta], axis=1)
+    j = positions.shape[1]
+    q = np.concatenate([positions[:1], new_q.reshape(-1, j), positions[-1:]])
+    t = np.concatenate([times[:1], new_t.reshape(-1, j), times[-1:]])
+    must_contain = np.zeros(len(q) - 1, dtype=bool)
+    must_contain[1::2] = True
+    return q, t, must_contain
+
+
+def piece_profile(b):
+    """The blends and linear parts in time order: durations and constant accelerations, (2N-1, J)."""
+    n, j = b.blend_times.shape
+    durations = np.empty((2 * n - 1, j))
+    accelerations = np.zeros((2 * n - 1, j))
+    durations[0::2], durations[1::2] = b.blend_times, b.linear_times
+    accelerations[0::2] = np.where(b.blend_times > 0, b.accelerations, 0.0)
+    return durations, accelerations
