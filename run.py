@@ -11,8 +11,8 @@ On Debian without the python3-venv package (no ensurepip), pip itself is fetched
 """
 
 import hashlib
-import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -28,7 +28,7 @@ PYTHON = VENV / "bin" / "python"
 STAMP = VENV / ".trajectory_server-installed"
 INPUTS = ("requirements.txt", "setup.py", "setup.cfg", "package.xml")
 PIP_VERSION = "26.3"
-PYPI_JSON = "https://pypi.org/pypi/pip/{version}/json"
+PYPI_SIMPLE = "https://pypi.org/simple/pip/"
 
 
 def log(message):
@@ -44,16 +44,20 @@ def fingerprint():
 
 
 def bootstrap_pip():
-    """Install pip into a venv made without it: run pip from its own wheel, fetched from PyPI."""
-    with urllib.request.urlopen(PYPI_JSON.format(version=PIP_VERSION), timeout=60) as reply:
-        release = json.load(reply)
-    wheel = next(u for u in release["urls"] if u["packagetype"] == "bdist_wheel")
-    url = urllib.parse.urljoin(PYPI_JSON.format(version=PIP_VERSION), wheel["url"])
+    """Install pip into a venv made without it: run pip from its own wheel, found on PyPI's simple
+    index (the one pip itself reads) and checked against the sha256 the index gives."""
+    with urllib.request.urlopen(PYPI_SIMPLE, timeout=60) as reply:
+        index = reply.read().decode()
+    name = f"pip-{PIP_VERSION}-py3-none-any.whl"
+    found = re.search(r'href="([^"]*/' + re.escape(name) + r')#sha256=([0-9a-f]{64})"', index)
+    if not found:
+        sys.exit(f"[run.py] {name} is not on {PYPI_SIMPLE}")
+    url, sha256 = urllib.parse.urljoin(PYPI_SIMPLE, found.group(1)), found.group(2)
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / wheel["filename"]
+        path = Path(tmp) / name
         with urllib.request.urlopen(url, timeout=120) as reply:
             path.write_bytes(reply.read())
-        if hashlib.sha256(path.read_bytes()).hexdigest() != wheel["digests"]["sha256"]:
+        if hashlib.sha256(path.read_bytes()).hexdigest() != sha256:
             sys.exit(f"[run.py] the pip wheel from {url} does not match its sha256")
         subprocess.run([str(PYTHON), str(path / "pip"), "install", "--quiet", str(path)],
                        check=True)

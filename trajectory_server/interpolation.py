@@ -174,6 +174,10 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
             break
         if times is not None and on_limit == "reject":
             _raise_limit(candidate, v_max, a_max)
+        if method != "lspb":  # peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch
+            scale = np.where(ok, 1.0, ratio if not synchronize else ratio.max())
+            candidate = build(durations * scale, scale)
+            break
         misfit = np.where(ok, misfit, scale)
         step = np.maximum(ratio, 1 + 1e-9) if not synchronize else max(ratio.max(), 1 + 1e-9)
         scale = np.where(ok, scale, scale * step)
@@ -300,7 +304,7 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
         if method == "linear":
             h = d / v_max
         elif method == "lspb":
-            cruise = d >= v_max**2 / a_max
+            cruise = d >= v_max * v_max / a_max
             h = np.where(cruise, d / v_max + v_max / a_max, 2.0 * np.sqrt(d / a_max))
         else:
             peak_v, peak_a = _REST_TO_REST_PEAKS[method]
@@ -352,7 +356,7 @@ class _Polynomial:
         else:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
-                a = np.zeros_like(q) if self.a_knots is None else self.a_knots / scale**2
+                a = np.zeros_like(q) if self.a_knots is None else self.a_knots / (scale * scale)
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
@@ -398,9 +402,8 @@ class _LSPB:
 
         def make_polynomial():
             durations, acc = lspb.piece_profile(b)
-            return PiecewisePolynomial.from_joints(*zip(*[
-                _constant_acceleration_pieces(q[0, k], durations[:, k], acc[:, k])
-                for k in range(q.shape[1])]), q[-1])
+            breaks, coeffs = _constant_acceleration_pieces(q[0], durations, acc)
+            return PiecewisePolynomial.from_joints(breaks, coeffs, q[-1])
 
         def peaks():
             return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
@@ -410,20 +413,21 @@ class _LSPB:
 
 
 def _constant_acceleration_pieces(q0, durations, accelerations):
-    """One joint from rest at q0 through pieces of constant acceleration: (breaks, coefficients)."""
+    """Joints from rest at q0 (J,) through pieces of constant acceleration, durations (P, J):
+    breaks (J, P+1) and coefficients (P, J, 3)."""
     durations = np.maximum(durations, 0.0)  # rounding noise only: larger overlaps were rejected
-    v = np.concatenate([[0.0], np.cumsum(accelerations * durations)])
-    p = q0 + np.concatenate([[0.0], np.cumsum(v[:-1] * durations + 0.5 * accelerations
-                                              * durations**2)])
+    zero = np.zeros((1, len(q0)))
+    v = np.concatenate([zero, np.cumsum(accelerations * durations, axis=0)])
+    p = q0 + np.concatenate([zero, np.cumsum(v[:-1] * durations + 0.5 * accelerations
+                                             * durations * durations, axis=0)])
     coeffs = np.stack([p[:-1], v[:-1], 0.5 * accelerations], axis=-1)
-    return np.concatenate([[0.0], np.cumsum(durations)]), coeffs
+    return np.concatenate([zero, np.cumsum(durations, axis=0)]).T, coeffs
 
 
 def _polynomial(coeffs, h, q_final):
     """Segments (N-1, J, D+1) with durations (N-1, J) as one PiecewisePolynomial."""
     breaks = np.concatenate([np.zeros((1, h.shape[1])), np.cumsum(h, axis=0)])
-    return PiecewisePolynomial.from_joints(list(breaks.T), list(coeffs.transpose(1, 0, 2)),
-                                           q_final)
+    return PiecewisePolynomial.from_joints(breaks.T, coeffs, q_final)
 
 
 # --- limits ----------------------------------------------------------------------------------------

@@ -17,11 +17,12 @@ def cubic_coefficients(q0, q1, v0, v1, h):
     Returns an array (..., 4).
     """
     dq = q1 - q0
+    h2 = h * h
     return np.stack([
         q0 + 0.0 * h,
         v0 + 0.0 * h,
-        3.0 * dq / h**2 - (2.0 * v0 + v1) / h,
-        -2.0 * dq / h**3 + (v0 + v1) / h**2,
+        3.0 * dq / h2 - (2.0 * v0 + v1) / h,
+        -2.0 * dq / (h2 * h) + (v0 + v1) / h2,
     ], axis=-1)
 
 
@@ -35,13 +36,15 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     Returns an array (..., 6).
     """
     dq = q1 - q0
+    h2 = h * h
+    h3 = h2 * h
     return np.stack([
         q0 + 0.0 * h,
         v0 + 0.0 * h,
         acc0 / 2.0 + 0.0 * h,
-        (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h**2) / (2.0 * h**3),
-        (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h**2) / (2.0 * h**4),
-        (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h**2) / (2.0 * h**5),
+        (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3),
+        (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (2.0 * h3 * h),
+        (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2),
     ], axis=-1)
 
 
@@ -99,77 +102,83 @@ def evaluate(coeffs, t):
     return value
 
 
-def _cubic_roots(b0, b1, b2, b3):
-    """The three roots (complex) of b3 x^3 + b2 x^2 + b1 x + b0, b3 != 0, by Cardano's formula."""
-    b, c, d = b2 / b3, b1 / b3, b0 / b3
-    p = c - b * b / 3.0
-    q = 2.0 * b**3 / 27.0 - b * c / 3.0 + d
-    root = np.sqrt(np.asarray(q * q / 4.0 + p**3 / 27.0, dtype=complex))
-    # Of -q/2 +- root take the one of larger magnitude: no cancellation, and u = 0 only if p = q = 0.
-    w = np.where(np.real(np.conj(root) * q) > 0, -q / 2.0 - root, -q / 2.0 + root)
-    u = np.where(w == 0, 0.0, np.exp(np.log(np.where(w == 0, 1.0, w)) / 3.0))
-    unity = np.exp(2j * np.pi * np.arange(3) / 3.0)
-    uk = u[..., None] * unity
-    safe = np.where(uk == 0, 1.0, uk)
-    x = np.where(uk == 0, 0.0, uk - p[..., None] / (3.0 * safe))
-    return x - b[..., None] / 3.0
+def _quadratic_roots(c0, c1, c2):
+    """Real roots of c2 x^2 + c1 x + c0 (NaN where none), by the cancellation-free formula
+    q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. As c2 -> 0 the first root
+    runs off to infinity and the second tends to the linear root -c0/c1, so no degree test is
+    needed."""
+    disc = c1 * c1 - 4.0 * c2 * c0
+    q = -0.5 * (c1 + np.copysign(np.sqrt(np.where(disc >= 0, disc, np.nan)), c1))
+    return q / c2, c0 / q
 
 
-def _roots_in_unit_interval(b):
-    """Real roots in (0, 1) of polynomials with ascending coefficients b (S, n+1), n <= 3.
+def _cubic_roots(c0, c1, c2, c3):
+    """Real roots of c3 x^3 + c2 x^2 + c1 x + c0, c3 != 0: (..., 3), NaN where fewer than three.
 
-    Returns (S, n) with NaN where there is no root. The degree of each row is taken as its
-    highest coefficient above 1e-12 of its largest: a smaller term changes the polynomial by less
-    than that on [0, 1], so at an extremum (where these roots are used) the value is unchanged to
-    second order. Lines and quadratics are solved in real arithmetic, cubics by Cardano.
+    Depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
+    4p^3 + 27r^2 < 0, else the one real root by Cardano's formula with real cube roots. Two
+    Newton steps polish them.
     """
-    s, n1 = b.shape
-    n = n1 - 1
-    b = b / np.maximum(np.abs(b).max(axis=1, keepdims=True), 1e-300)
-    significant = np.abs(b) > 1e-12
-    degree = n - np.argmax(significant[:, ::-1], axis=1)
-    roots = np.full((s, n), np.nan)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rows = degree == 1
-        roots[rows, 0] = -b[rows, 0] / b[rows, 1]
-        if n >= 2:
-            rows = degree == 2
-            c0, c1, c2 = b[rows, 0], b[rows, 1], b[rows, 2]
-            disc = c1 * c1 - 4.0 * c0 * c2
-            big = -0.5 * (c1 + np.where(c1 >= 0, 1.0, -1.0) * np.sqrt(np.maximum(disc, 0.0)))
-            real = disc >= 0
-            roots[rows, 0] = np.where(real, big / c2, np.nan)
-            roots[rows, 1] = np.where(real & (big != 0), c0 / big, np.nan)
-        if n == 3 and np.any(degree == 3):
-            rows = degree == 3
-            z = _cubic_roots(b[rows, 0], b[rows, 1], b[rows, 2], b[rows, 3])
-            x = np.where(np.abs(z.imag) <= 1e-7 * (1.0 + np.abs(z.real)), z.real, np.nan)
-            poly, slope = b[rows, None, :], derivative(b[rows])[:, None, :]
-            for _ in range(2):  # Newton polish of the near-real roots
-                d = evaluate(slope, x)
-                x = x - np.where(d != 0, evaluate(poly, x) / np.where(d != 0, d, 1.0), 0.0)
-            roots[rows] = x
-    return np.where((roots > 0.0) & (roots < 1.0), roots, np.nan)
+    b, c, d = c2 / c3, c1 / c3, c0 / c3
+    p = c - b * b / 3.0
+    r = 2.0 * b * b * b / 27.0 - b * c / 3.0 + d
+    disc = r * r / 4.0 + p * p * p / 27.0
+    three = disc < 0
+    m = 2.0 * np.sqrt(np.where(three, -p / 3.0, 0.0))
+    angle = np.arccos(np.clip(np.where(three, 3.0 * r / (p * m + (~three)), 0.0), -1.0, 1.0)) / 3.0
+    trig = m[..., None] * np.cos(angle[..., None] - 2.0 * np.pi / 3.0 * np.arange(3))
+    root = np.sqrt(np.where(three, 0.0, disc))
+    single = np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root)
+    y = np.where(three[..., None], trig, np.stack([single, single + np.nan, single + np.nan], -1))
+    x = y - b[..., None] / 3.0
+    coeffs = np.stack([d, c, b, np.ones_like(b)], axis=-1)[..., None, :]
+    slope = derivative(coeffs)
+    for _ in range(2):
+        step = evaluate(coeffs, x) / evaluate(slope, x)
+        x = np.where(np.isfinite(step), x - step, x)
+    return x
+
+
+def _critical_points(c, h):
+    """Real roots of p' inside (0, h) for polynomials of degree 2..4, ascending c (S, D+1): (S, D-1),
+    NaN elsewhere."""
+    d = c.shape[-1] - 1
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        if d == 2:
+            roots = (-c[:, 1] / (2.0 * c[:, 2]))[:, None]
+        elif d == 3:
+            roots = np.stack(_quadratic_roots(c[:, 1], 2.0 * c[:, 2], 3.0 * c[:, 3]), axis=-1)
+        else:
+            # In x = t/h on [0, 1], so that a negligible leading term can be told (below 1e-12 of
+            # the largest: it then moves the polynomial by less than that on [0, 1], and at an
+            # extremum the value only to second order): those rows are quadratics.
+            slope = derivative(c * np.cumprod(np.repeat(h[:, None], d + 1, axis=1), axis=1)
+                               / h[:, None])
+            slope /= np.maximum(np.abs(slope).max(axis=1, keepdims=True), 1e-300)
+            cubic = np.abs(slope[:, 3]) > 1e-12
+            x = np.full((len(c), 3), np.nan)
+            x[cubic] = _cubic_roots(*slope[cubic].T)
+            x[~cubic, :2] = np.stack(_quadratic_roots(*slope[~cubic, :3].T), axis=-1)
+            roots = x * h[:, None]
+    return np.where((roots > 0) & (roots < h[:, None]), roots, np.nan)
 
 
 def peak_abs(coeffs, h):
     """Exact max |p(t)| on [0, h] of polynomials of degree <= 4, ascending coefficients (..., D+1).
 
-    The peak is at an end or at a real root of p' (degree <= 3, solved in closed form).
-    Returns (...).
+    The peak is at an end or where p' = 0 inside: a vertex, the roots of a quadratic, or of a
+    cubic, all in closed form. Returns (...).
     """
     shape = coeffs.shape[:-1]
     if coeffs.shape[-1] == 0:  # the derivative of a constant
         return np.zeros(shape)
     c = coeffs.reshape(-1, coeffs.shape[-1])
     hh = np.broadcast_to(h, shape).reshape(-1)
-    ends = np.maximum(np.abs(c[:, 0]), np.abs(evaluate(c, hh)))
-    if c.shape[-1] <= 2:
-        return ends.reshape(shape)
-    scaled = c * hh[:, None] ** np.arange(c.shape[-1])   # p(h x), x in [0, 1]
-    x = _roots_in_unit_interval(derivative(scaled))
-    inner = np.abs(evaluate(scaled[:, None, :], x))
-    peak = np.fmax(ends, np.nanmax(np.where(np.isnan(x), -np.inf, inner), axis=1))
+    peak = np.maximum(np.abs(c[:, 0]), np.abs(evaluate(c, hh)))
+    if c.shape[-1] >= 3:
+        t = _critical_points(c, hh)
+        inner = np.abs(evaluate(c[:, None, :], np.where(np.isnan(t), 0.0, t)))
+        peak = np.maximum(peak, np.where(np.isnan(t), 0.0, inner).max(axis=1))
     return peak.reshape(shape)
 
 
@@ -198,31 +207,34 @@ class PiecewisePolynomial:
         m, j, d1 = position.shape
         self.breaks = np.asarray(breaks, dtype=float)
         self.position = position
-        velocity = np.concatenate([derivative(position), np.zeros((m, j, 1))], axis=-1)
-        acceleration = np.concatenate([derivative(derivative(position)), np.zeros((m, j, 2))],
-                                      axis=-1)[..., :d1]
         # (M, D+1, 3J): the powers of dt run down the rows; p, v, a of each joint across.
-        packed = np.concatenate([position, velocity, acceleration], axis=1).transpose(0, 2, 1)
-        self._packed = np.ascontiguousarray(packed)
+        packed = np.zeros((m, d1, 3 * j))
+        packed[:, :, :j] = position.transpose(0, 2, 1)
+        for k in range(1, d1):
+            packed[:, k - 1, j:2 * j] = k * position[:, :, k]
+            if k >= 2:
+                packed[:, k - 2, 2 * j:] = k * (k - 1) * position[:, :, k]
+        self._packed = packed
         self._hold = np.concatenate([final_positions, np.zeros(2 * j)])
 
     @classmethod
-    def from_joints(cls, joint_breaks, joint_position, final_positions):
-        """Merge joints with breakpoints of their own, [(M_j+1,)] and [(M_j, D+1)], onto the union
-        of the breakpoints. A joint holds its final position after its own last break."""
-        if all(len(b) == len(joint_breaks[0]) and np.array_equal(b, joint_breaks[0])
-               for b in joint_breaks):
-            return cls(joint_breaks[0], np.stack(joint_position, axis=1), final_positions)
-        breaks = np.unique(np.concatenate(joint_breaks))
+    def from_joints(cls, joint_breaks, position, final_positions):
+        """Joints with breakpoints of their own, joint_breaks (J, M+1) and position (M, J, D+1),
+        merged onto the union of the breakpoints. A joint holds its final position after its own
+        last break."""
+        if np.all(joint_breaks == joint_breaks[:1]):
+            return cls(joint_breaks[0], position, final_positions)
+        breaks = np.unique(joint_breaks)
         start = breaks[:-1]
-        columns = []
-        for b, c, q_final in zip(joint_breaks, joint_position, final_positions):
-            m = np.clip(np.searchsorted(b, start, side="right") - 1, 0, len(c) - 1)
-            shifted = shift_origin(c[m], start - b[m])
-            hold = np.zeros(c.shape[-1])
-            hold[0] = q_final
-            columns.append(np.where((start >= b[-1])[:, None], hold, shifted))
-        return cls(breaks, np.stack(columns, axis=1), final_positions)
+        j = len(joint_breaks)
+        m = np.stack([np.searchsorted(b, start, side="right") - 1 for b in joint_breaks], axis=1)
+        np.clip(m, 0, len(position) - 1, out=m)
+        joints = np.arange(j)
+        merged = shift_origin(position[m, joints], start[:, None] - joint_breaks[joints, m])
+        held = start[:, None] >= joint_breaks[:, -1]
+        merged[held] = 0.0
+        merged[..., 0] = np.where(held, final_positions, merged[..., 0])
+        return cls(breaks, merged, final_positions)
 
     @property
     def end_time(self):
