@@ -38,7 +38,7 @@ from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
                          heuristic_via_velocities, peak_abs, quintic_coefficients,
                          spline_via_velocities)
 
-__all__ = ["plan", "Trajectory", "TrajectoryError", "METHODS"]
+__all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
 METHODS = ("linear", "cubic", "spline", "quintic", "lspb")
 MIN_SEGMENT_DURATION = 1e-3
@@ -48,6 +48,7 @@ DEFAULT_BLEND_FACTOR = 1.5
 of the smallest acceleration with which its blends fit the given times."""
 _LIMIT_TOLERANCE = 1e-12
 _MAX_STRETCH_ITERATIONS = 100
+_MAX_TIME_SCALE = 1e3
 _REST_TO_REST_PEAKS = {  # method: (peak velocity, peak acceleration) of a unit move in unit time
     "cubic": (1.5, 6.0),
     "spline": (1.5, 6.0),
@@ -103,7 +104,8 @@ class Trajectory:
 
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
          via_velocities="heuristic", blend_acceleration=None, pass_through=False,
-         max_velocity=None, max_acceleration=None, on_limit="scale", synchronize=True):
+         max_velocity=None, max_acceleration=None, on_limit="scale", synchronize=True,
+         start_velocity=None, start_acceleration=None):
     """Plan a trajectory through knots. Radians and seconds.
 
     positions (N, J), N >= 2 knots, the start first (a 1-D array is one joint). times (N,)
@@ -120,6 +122,12 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     that every waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,)
     or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
     synchronize: all joints start and stop together. See the module docstring for the timing.
+    start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
+    in, e.g. that of a running trajectory being replaced. They are physical, so a stretch of time
+    does not scale them. Velocity: cubic, spline, quintic and lspb (its first blend starts from
+    it; two knots get a midpoint knot for that); acceleration: quintic only. If no stretch of time
+    lets the limits hold from that state (say at full speed with the acceleration pointing
+    outward), TrajectoryError with reason "start_state" is raised: brake first (`stop`).
     Raises TrajectoryError for input that cannot be planned.
     """
     q = _knots(positions)
@@ -137,7 +145,10 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     a_max = _limit(max_acceleration, j, "max_acceleration")
     v_knots = _knot_values(velocities, q.shape, "velocities")
     a_knots = _knot_values(accelerations, q.shape, "accelerations")
-    _check_method_inputs(method, v_knots, a_knots, pass_through)
+    v_start = _start_value(start_velocity, j, "start_velocity")
+    a_start = _start_value(start_acceleration, j, "start_acceleration")
+    _check_method_inputs(method, v_knots, a_knots, pass_through, v_start, a_start)
+    pinned = np.any(v_start != 0) or np.any(a_start != 0)
 
     blend = None
     if method == "lspb":
@@ -157,8 +168,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     else:
         durations = np.repeat(np.diff(_times(times, n))[:, None], j, axis=1)
 
-    build = _LSPB(q, blend, pass_through, via_velocities) if method == "lspb" else \
-        _Polynomial(method, q, v_knots, a_knots, via_velocities)
+    build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
+        _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start, a_start)
     stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
 
     def fits(scale):
@@ -174,17 +185,24 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
             break
         if times is not None and on_limit == "reject":
             _raise_limit(candidate, v_max, a_max)
-        if method != "lspb":  # peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch
+        if method != "lspb" and not pinned:
+            # Peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch.
             scale = np.where(ok, 1.0, ratio if not synchronize else ratio.max())
             candidate = build(durations * scale, scale)
             break
         misfit = np.where(ok, misfit, scale)
-        step = np.maximum(ratio, 1 + 1e-9) if not synchronize else max(ratio.max(), 1 + 1e-9)
-        scale = np.where(ok, scale, scale * step)
-    else:  # pragma: no cover - every stretch above shrinks the ratio like 1/k
+        if misfit.max() >= _MAX_TIME_SCALE:
+            raise TrajectoryError(
+                f"start_velocity: no stretch of time up to {_MAX_TIME_SCALE:g}x keeps the limits "
+                f"from the start state (velocity {np.round(v_start, 6).tolist()} rad/s, "
+                f"acceleration {np.round(a_start, 6).tolist()} rad/s^2); brake first",
+                reason="start_state", field="start_velocity", value=float(ratio.max()))
+        step = np.maximum(ratio, 1.25) if not synchronize else max(ratio.max(), 1.25)
+        scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
+    else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
-    if method == "lspb" and np.any(misfit > 0):
-        # Its peaks do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
+    if np.any(misfit > 0):
+        # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
         while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
             _, _, ok = fits(mid)
@@ -271,7 +289,28 @@ def _limit(value, j, field):
     return v
 
 
-def _check_method_inputs(method, v_knots, a_knots, pass_through):
+def _start_value(value, j, field):
+    """(J,) start velocity or acceleration; None means 0."""
+    if value is None:
+        return np.zeros(j)
+    v = np.asarray(value, dtype=float).reshape(-1) if np.ndim(value) else np.full(j, float(value))
+    if v.shape != (j,):
+        raise TrajectoryError(f"{field}: expected one value per joint ({j}), got shape {v.shape}",
+                              field=field)
+    _check_finite(v[None], field)
+    return v
+
+
+def _check_method_inputs(method, v_knots, a_knots, pass_through, v_start, a_start):
+    if np.any(v_start != 0) and (method == "linear" or v_knots is not None):
+        why = "linear starts at its own velocity" if method == "linear" else \
+            "velocities[0] already gives it"
+        raise TrajectoryError(f"start_velocity: not with method {method!r} ({why})"
+                              if method == "linear" else f"start_velocity: {why}",
+                              field="start_velocity")
+    if np.any(a_start != 0) and (method != "quintic" or a_knots is not None):
+        raise TrajectoryError("start_acceleration: only quintic takes one, and not together with "
+                              "accelerations", field="start_acceleration")
     if v_knots is not None and method in ("linear", "lspb"):
         raise TrajectoryError(f"velocities: method {method!r} does not take knot velocities",
                               field="velocities")
@@ -345,9 +384,9 @@ class _Candidate:
 class _Polynomial:
     """linear, cubic, spline and quintic: one polynomial per segment."""
 
-    def __init__(self, method, q, v_knots, a_knots, via_velocities):
+    def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start):
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
-        self.via_velocities = via_velocities
+        self.via_velocities, self.v_start, self.a_start = via_velocities, v_start, a_start
 
     def __call__(self, h, scale):
         q, method = self.q, self.method
@@ -357,6 +396,7 @@ class _Polynomial:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
                 a = np.zeros_like(q) if self.a_knots is None else self.a_knots / (scale * scale)
+                a[0] = np.where(self.a_start != 0, self.a_start, a[0])
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
@@ -369,6 +409,7 @@ class _Polynomial:
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
         v = np.zeros_like(q) if given is None else given / scale
+        v[0] = np.where(self.v_start != 0, self.v_start, v[0])
         if len(q) > 2:
             if self.method == "spline":
                 v[1:-1] = spline_via_velocities(q, h, v[0], v[-1])
@@ -380,29 +421,31 @@ class _Polynomial:
 class _LSPB:
     """Linear segments with parabolic blends, optionally through pseudo via points."""
 
-    def __init__(self, q, blend, pass_through, via_velocities):
-        self.q, self.blend = q, blend
+    def __init__(self, q, blend, pass_through, via_velocities, v_start):
+        self.q, self.blend, self.v_start = q, blend, v_start
         self.pass_through, self.via_velocities = pass_through, via_velocities
 
     def __call__(self, h, scale):
-        q, must_contain = self.q, None
+        q, must_contain, v0 = self.q, None, self.v_start
         if self.pass_through and len(q) > 2:
             t = np.concatenate([np.zeros((1, q.shape[1])), np.cumsum(h, axis=0)])
             via = heuristic_via_velocities(q, h) if self.via_velocities == "heuristic" else \
                 np.zeros_like(q[1:-1])
             q, t, must_contain = lspb.pseudo_via_points(q, t, via)
             h = np.diff(t, axis=0)
+        elif len(q) == 2 and np.any(v0 != 0):
+            q, h = lspb.midpoint_knots(q, h)
         blend = self.blend
         if not np.all(np.isfinite(blend)):  # neither blend_acceleration nor max_acceleration
             blend = np.where(np.isfinite(blend), blend, [
                 DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
                 for k in range(q.shape[1])])
-        b = lspb.blends(q, h, blend)
+        b = lspb.blends(q, h, blend, v0)
         stretch = lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
             durations, acc = lspb.piece_profile(b)
-            breaks, coeffs = _constant_acceleration_pieces(q[0], durations, acc)
+            breaks, coeffs = _constant_acceleration_pieces(q[0], v0, durations, acc)
             return PiecewisePolynomial.from_joints(breaks, coeffs, q[-1])
 
         def peaks():
@@ -412,16 +455,33 @@ class _LSPB:
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
 
-def _constant_acceleration_pieces(q0, durations, accelerations):
-    """Joints from rest at q0 (J,) through pieces of constant acceleration, durations (P, J):
+def _constant_acceleration_pieces(q0, v0, durations, accelerations):
+    """Joints from q0 at v0 (J,) through pieces of constant acceleration, durations (P, J):
     breaks (J, P+1) and coefficients (P, J, 3)."""
     durations = np.maximum(durations, 0.0)  # rounding noise only: larger overlaps were rejected
     zero = np.zeros((1, len(q0)))
-    v = np.concatenate([zero, np.cumsum(accelerations * durations, axis=0)])
+    v = v0 + np.concatenate([zero, np.cumsum(accelerations * durations, axis=0)])
     p = q0 + np.concatenate([zero, np.cumsum(v[:-1] * durations + 0.5 * accelerations
                                              * durations * durations, axis=0)])
     coeffs = np.stack([p[:-1], v[:-1], 0.5 * accelerations], axis=-1)
     return np.concatenate([zero, np.cumsum(durations, axis=0)]).T, coeffs
+
+
+def stop(position, velocity, max_acceleration):
+    """Bring joints at `position` (J,) rad moving at `velocity` (J,) rad/s to rest at constant
+    deceleration max_acceleration (J,) rad/s^2, each in |v|/a seconds, then hold: the brake used
+    on cancel and before a plan that cannot start from a moving state. Velocity stays
+    continuous and |velocity| only falls, so no limit can be exceeded."""
+    q0 = np.asarray(position, dtype=float)
+    v0 = np.asarray(velocity, dtype=float)
+    a_max = _limit(max_acceleration, len(q0), "max_acceleration")
+    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)[None]
+    deceleration = -np.sign(v0)[None] * np.where(np.isfinite(a_max), a_max, 0.0)
+    breaks, coeffs = _constant_acceleration_pieces(q0, v0, duration, deceleration)
+    q_rest = q0 + 0.5 * v0 * duration[0]
+    return Trajectory("stop", PiecewisePolynomial.from_joints(breaks, coeffs, q_rest),
+                      np.stack([q0, q_rest]), np.concatenate([np.zeros_like(duration), duration]),
+                      1.0)
 
 
 def _polynomial(coeffs, h, q_final):

@@ -29,14 +29,19 @@ class Blends:
     linear_times: np.ndarray
 
 
-def blends(positions, durations, acceleration):
+def blends(positions, durations, acceleration, start_velocity=None):
     """Blend times, slopes and linear times for knots (N, J), durations (N-1, J) and |acceleration| (J,).
+
+    start_velocity (J,): the first blend starts from it instead of from rest (N >= 3; see below).
 
     Two knots (lecture, single segment): t_b = T/2 - sqrt(a^2 T^2 - 4 a |dq|) / (2a), the blends
     taking the sign of dq, so that 75 -> 15 works as 15 -> 75 does.
     More knots (lecture, several segments):
       first:    a_1 = SGN(q_2 - q_1)|a|,  t_1 = t_d12 - sqrt(t_d12^2 - 2 (q_2 - q_1)/a_1),
                 v_12 = (q_2 - q_1) / (t_d12 - t_1/2),  t_12 = t_d12 - t_1 - t_2/2;
+                from a start velocity v_0 the same derivation (the line still passes through
+                q_2 at t_d12) gives, with e = q_2 - q_1 - v_0 t_d12: a_1 = SGN(e)|a|,
+                t_1 = t_d12 - sqrt(t_d12^2 - 2 e/a_1), v_12 = v_0 + a_1 t_1;
       interior: v_jk = (q_k - q_j)/t_djk,  a_k = SGN(v_kl - v_jk)|a|,  t_k = (v_kl - v_jk)/a_k,
                 t_jk = t_djk - (t_j + t_k)/2;
       last:     a_n = SGN(q_{n-1} - q_n)|a|,  t_n = t_d - sqrt(t_d^2 + 2 (q_n - q_{n-1})/a_n),
@@ -47,6 +52,9 @@ def blends(positions, durations, acceleration):
     a = np.broadcast_to(np.asarray(acceleration, dtype=float), q.shape[1:])
     dq = np.diff(q, axis=0)
     n = q.shape[0]
+    v0 = np.zeros(q.shape[1]) if start_velocity is None else start_velocity
+    if n == 2 and np.any(v0 != 0):
+        raise ValueError("a start velocity needs at least 3 knots (add a midpoint)")
     with np.errstate(invalid="ignore", divide="ignore"):
         if n == 2:
             T, d = td[0], np.abs(dq[0])
@@ -59,9 +67,10 @@ def blends(positions, durations, acceleration):
         velocities = dq / td
         acc = np.empty_like(q)
         tk = np.empty_like(q)
-        acc[0] = np.sign(dq[0]) * a
-        tk[0] = _end_blend_time(td[0], dq[0], acc[0])
-        velocities[0] = np.where(tk[0] > 0, dq[0] / (td[0] - tk[0] / 2), 0.0)
+        excess = dq[0] - v0 * td[0]  # what the first blend must add to coasting at v_0
+        acc[0] = np.sign(excess) * a
+        tk[0] = _end_blend_time(td[0], excess, acc[0])
+        velocities[0] = v0 + acc[0] * tk[0]
         acc[-1] = np.sign(-dq[-1]) * a
         tk[-1] = _end_blend_time(td[-1], -dq[-1], acc[-1])
         velocities[-1] = np.where(tk[-1] > 0, dq[-1] / (td[-1] - tk[-1] / 2), 0.0)
@@ -164,6 +173,14 @@ def pseudo_via_points(positions, times, via_velocities):
     must_contain = np.zeros(len(q) - 1, dtype=bool)
     must_contain[1::2] = True
     return q, t, must_contain
+
+
+def midpoint_knots(positions, durations):
+    """Two knots -> three, the middle one halfway in position and time: the multi-segment formulas
+    then take a start velocity. At rest it gives the single-segment blends exactly (the two
+    lines meet at the midpoint with equal slopes, so the middle blend is empty)."""
+    q = np.stack([positions[0], 0.5 * (positions[0] + positions[1]), positions[1]])
+    return q, np.repeat(0.5 * durations, 2, axis=0)
 
 
 def piece_profile(b):
