@@ -123,8 +123,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
     synchronize: all joints start and stop together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
-    in, e.g. that of a running trajectory being replaced. They are physical, so a stretch of time
-    does not scale them. Velocity: cubic, spline, quintic and lspb (its first blend starts from
+    in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
+    accelerations[0], and being physical they are not scaled by a stretch of time. Velocity: cubic, spline, quintic and lspb (its first blend starts from
     it; two knots get a midpoint knot for that); acceleration: quintic only. If no stretch of time
     lets the limits hold from that state (say at full speed with the acceleration pointing
     outward), TrajectoryError with reason "start_state" is raised: brake first (`stop`).
@@ -302,15 +302,12 @@ def _start_value(value, j, field):
 
 
 def _check_method_inputs(method, v_knots, a_knots, pass_through, v_start, a_start):
-    if np.any(v_start != 0) and (method == "linear" or v_knots is not None):
-        why = "linear starts at its own velocity" if method == "linear" else \
-            "velocities[0] already gives it"
-        raise TrajectoryError(f"start_velocity: not with method {method!r} ({why})"
-                              if method == "linear" else f"start_velocity: {why}",
-                              field="start_velocity")
-    if np.any(a_start != 0) and (method != "quintic" or a_knots is not None):
-        raise TrajectoryError("start_acceleration: only quintic takes one, and not together with "
-                              "accelerations", field="start_acceleration")
+    if np.any(v_start != 0) and method == "linear":
+        raise TrajectoryError("start_velocity: not with method 'linear' (its velocity jumps at "
+                              "the knots by design)", field="start_velocity")
+    if np.any(a_start != 0) and method != "quintic":
+        raise TrajectoryError(f"start_acceleration: only quintic takes one, not {method!r}",
+                              field="start_acceleration")
     if v_knots is not None and method in ("linear", "lspb"):
         raise TrajectoryError(f"velocities: method {method!r} does not take knot velocities",
                               field="velocities")

@@ -1,0 +1,271 @@
+"""What the node streams, and how a joint goal becomes it. No ROS imports: the node converts
+messages to these plain values. Radians and seconds; times are seconds on the node's clock
+measured from the stream's epoch.
+
+A `Motion` layers trajectories in time: each `Part` drives some joints from its start time on,
+and a later part takes over the joints it names. Before the first part, and for joints no part
+drives, the motion holds `hold_positions`.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import TrajectoryError
+from .interpolation import plan, stop
+
+
+@dataclass(frozen=True)
+class Part:
+    start: float          # seconds
+    joints: np.ndarray    # indices into the node's joints
+    trajectory: object    # interpolation.Trajectory
+
+    @property
+    def end(self):
+        return self.start + self.trajectory.duration
+
+
+@dataclass(frozen=True)
+class Motion:
+    hold_positions: np.ndarray            # (J,) rad, before any part
+    parts: tuple = ()
+
+    @property
+    def end(self):
+        return max((p.end for p in self.parts), default=-np.inf)
+
+    def sample(self, t):
+        """State at time t (seconds): position, velocity, acceleration, each (J,)."""
+        q = self.hold_positions.copy()
+        qd = np.zeros_like(q)
+        qdd = np.zeros_like(q)
+        for part in self.parts:
+            if t >= part.start:
+                pq, pqd, pqdd = part.trajectory.sample([t - part.start])
+                q[part.joints], qd[part.joints], qdd[part.joints] = pq[0], pqd[0], pqdd[0]
+        return q, qd, qdd
+
+    def at_rest(self, t):
+        """The motion from time t on: holding the state reached at t, with no parts (the state at
+        t must be at rest)."""
+        return Motion(self.sample(t)[0])
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Effective per-joint limits (J,): position in rad, velocity rad/s, acceleration rad/s^2."""
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How goals are planned (the node's planning parameters)."""
+    interpolator: str = "quintic"
+    blend_acceleration: np.ndarray = None  # (J,) rad/s^2, None: max_acceleration
+    pass_through: bool = False
+    on_limit: str = "scale"
+    synchronize: bool = True
+    goal_position_tolerance: float = 1e-3  # rad
+    max_points: int = 10_000
+
+
+@dataclass(frozen=True)
+class JointGoal:
+    """A goal as the message carries it: named joints, points, time_from_start (seconds)."""
+    joint_names: list
+    positions: list                      # per point, a sequence of len(joint_names)
+    times: list                          # per point, seconds
+    velocities: list = field(default=None)      # per point, sequences (may be empty)
+    accelerations: list = field(default=None)
+
+
+class GoalRejected(Exception):
+    """A goal that cannot be executed: `reason` is a short code, `detail` names the field, index,
+    joint, value and limit."""
+
+    def __init__(self, reason, detail):
+        super().__init__(detail)
+        self.reason = reason
+        self.detail = detail
+
+
+def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, sample_period):
+    """The Motion that carries out `goal` from time `start` (seconds), continuing `motion`.
+
+    The state of `motion` at `start` is the first knot: the named joints plan from its position,
+    velocity and (quintic) acceleration; joints left out hold, or brake to rest if they move.
+    If no plan can start from that state within the limits, the named joints brake first and the
+    goal is planned from where they stop. Raises GoalRejected.
+    """
+    index, knots, times, velocities, accelerations = _goal_arrays(goal, all_joint_names,
+                                                                  settings)
+    bad = np.argwhere((knots < limits.lower[index]) | (knots > limits.upper[index]))
+    if len(bad):
+        i, k = (int(x) for x in bad[0])
+        value, joint = knots[i, k], all_joint_names[index[k]]
+        limit = limits.lower[index[k]] if value < limits.lower[index[k]] else limits.upper[index[k]]
+        raise GoalRejected("position_limit", f"points[{i}].positions[{k}] (joint {joint}): "
+                                             f"{value:.6g} rad is outside the limit {limit:.6g} rad")
+    q0, v0, a0 = motion.sample(start)
+    if times is not None:
+        if times[0] == 0.0:
+            gap = np.abs(knots[0] - q0[index])
+            k = int(np.argmax(gap))
+            if gap[k] > settings.goal_position_tolerance:
+                raise GoalRejected(
+                    "start_mismatch", f"points[0] at time_from_start 0: joint "
+                    f"{all_joint_names[index[k]]} is at {q0[index[k]]:.6g} rad, the point says "
+                    f"{knots[0, k]:.6g} rad (goal_position_tolerance "
+                    f"{settings.goal_position_tolerance:g} rad); the node never jumps")
+            knots, times = knots[1:], times[1:]
+            velocities = None if velocities is None else velocities[1:]
+            accelerations = None if accelerations is None else accelerations[1:]
+        times = np.concatenate([[0.0], times])
+    knots = np.vstack([q0[index], knots])
+    start_rows = np.zeros((1, len(index)))
+    if velocities is not None:  # row 0 is the start state, given below
+        velocities = np.vstack([start_rows, velocities])
+    if accelerations is not None:
+        accelerations = np.vstack([start_rows, accelerations])
+    method = settings.interpolator
+
+    def planned(start_positions, start_velocity=None, start_acceleration=None):
+        return plan(np.vstack([start_positions, knots[1:]]), times, method=method,
+                    velocities=velocities, accelerations=accelerations,
+                    blend_acceleration=None if settings.blend_acceleration is None
+                    else settings.blend_acceleration[index],
+                    pass_through=settings.pass_through and method == "lspb",
+                    max_velocity=limits.velocity[index],
+                    max_acceleration=limits.acceleration[index], on_limit=settings.on_limit,
+                    synchronize=settings.synchronize,
+                    start_velocity=None if method == "linear" else start_velocity,
+                    start_acceleration=start_acceleration if method == "quintic" else None)
+
+    parts = []
+    others = np.setdiff1d(np.arange(len(all_joint_names)), index)
+    if len(others) and np.any(v0[others] != 0):
+        parts.append(Part(start, others, stop(q0[others], v0[others],
+                                              limits.acceleration[others])))
+    try:
+        try:
+            trajectory = planned(q0[index], v0[index], a0[index])
+            goal_start = start
+        except TrajectoryError as error:
+            if error.reason != "start_state":
+                raise
+            brake = stop(q0[index], v0[index], limits.acceleration[index])
+            parts.append(Part(start, index, brake))
+            goal_start = start + brake.duration
+            trajectory = planned(brake.knot_positions[-1])
+    except TrajectoryError as error:
+        raise GoalRejected(error.reason, _goal_detail(error, index, all_joint_names)) from None
+    parts.append(Part(goal_start, index, trajectory))
+    result = Motion(q0, tuple(parts))
+    _check_position_limits(result, start, limits, all_joint_names, sample_period)
+    return result
+
+
+def brake_motion(motion, start, limits):
+    """Bring every joint of `motion` to rest from its state at `start` (cancel)."""
+    q0, v0, _ = motion.sample(start)
+    joints = np.arange(len(q0))
+    return Motion(q0, (Part(start, joints, stop(q0, v0, limits.acceleration)),))
+
+
+def _goal_arrays(goal, names, settings):
+    """Validate the message's shapes and values; return the arrays (seconds, radians)."""
+    if not goal.joint_names:
+        raise GoalRejected("empty_joint_names", "joint_names is empty")
+    position = {name: i for i, name in enumerate(names)}
+    seen = set()
+    for k, name in enumerate(goal.joint_names):
+        if name not in position:
+            raise GoalRejected("unknown_joint", f"joint_names[{k}]: unknown joint {name!r}; this "
+                                                f"node has {', '.join(names)}")
+        if name in seen:
+            raise GoalRejected("duplicate_joint", f"joint_names[{k}]: {name!r} appears twice")
+        seen.add(name)
+    index = np.array([position[name] for name in goal.joint_names])
+    n = len(goal.positions)
+    if n == 0:
+        raise GoalRejected("no_points", "points is empty")
+    if n > settings.max_points:
+        raise GoalRejected("too_many_points", f"points: {n} points, more than max_points "
+                                              f"{settings.max_points}")
+    j = len(index)
+    knots = np.empty((n, j))
+    for i, positions in enumerate(goal.positions):
+        if len(positions) != j:
+            raise GoalRejected("positions_length", f"points[{i}].positions has {len(positions)} "
+                                                   f"values for {j} joint_names")
+        knots[i] = positions
+    optional = {}
+    for field_name, rows in (("velocities", goal.velocities), ("accelerations",
+                                                               goal.accelerations)):
+        rows = rows or [[]] * n
+        present = [len(r) > 0 for r in rows]
+        for i, row in enumerate(rows):
+            if present[i] and len(row) != j:
+                raise GoalRejected(f"{field_name}_length", f"points[{i}].{field_name} has "
+                                                           f"{len(row)} values for {j} joint_names")
+        if any(present) and not all(present):
+            i = present.index(False)
+            raise GoalRejected(f"{field_name}_length", f"points[{i}].{field_name} is empty while "
+                                                       f"other points have {field_name}")
+        optional[field_name] = np.array(rows, dtype=float) if all(present) else None
+    times = np.array(goal.times, dtype=float)
+    for field_name, values in (("positions", knots), ("velocities", optional["velocities"]),
+                               ("accelerations", optional["accelerations"]),
+                               ("time_from_start", times)):
+        if values is not None and not np.all(np.isfinite(values)):
+            at = np.argwhere(~np.isfinite(values))[0]
+            where = f"points[{at[0]}].{field_name}" + (f"[{at[1]}]" if len(at) > 1 else "")
+            raise GoalRejected("not_finite", f"{where}: {values[tuple(at)]} is not finite")
+    if np.any(times < 0):
+        i = int(np.argmax(times < 0))
+        raise GoalRejected("negative_time", f"points[{i}].time_from_start: {times[i]:g} s is "
+                                            f"negative")
+    if np.all(times == 0):
+        if optional["velocities"] is not None or optional["accelerations"] is not None:
+            raise GoalRejected("invalid_input", "velocities/accelerations need time_from_start: "
+                                                "with all times 0 the timing comes from the limits")
+        return index, knots, None, None, None
+    steps = np.diff(times)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0)) + 1
+        raise GoalRejected("time_not_increasing", f"points[{i}].time_from_start: {times[i]:g} s is"
+                                                  f" not after points[{i - 1}] ({times[i - 1]:g} s)")
+    if times[0] == 0 and n == 1:
+        raise GoalRejected("time_not_increasing", "points[0] at time_from_start 0 is the only "
+                                                  "point: nothing to move to")
+    return index, knots, times, optional["velocities"], optional["accelerations"]
+
+
+def _goal_detail(error, index, names):
+    """A core error's message with joint indices of the goal replaced by the joint's name."""
+    text = str(error)
+    if error.joint is not None and error.joint < len(index):
+        text = text.replace(f"joint {error.joint}", f"joint {names[index[error.joint]]}")
+    return text
+
+
+def _check_position_limits(motion, start, limits, names, sample_period):
+    """Reject a motion whose positions leave the joint limits between the knots (overshoot)."""
+    end = motion.end
+    if not np.isfinite(end):
+        return
+    t = np.arange(start, end + sample_period, sample_period)
+    for part in motion.parts:
+        q = part.trajectory.sample(np.clip(t - part.start, 0, None))[0]
+        low, high = limits.lower[part.joints], limits.upper[part.joints]
+        bad = np.argwhere((q < low - 1e-12) | (q > high + 1e-12))
+        if len(bad):
+            i, k = (int(x) for x in bad[0])
+            raise GoalRejected("position_limit", f"the trajectory leaves the limits of joint "
+                                                 f"{names[part.joints[k]]} at t = "
+                                                 f"{t[i] - start:.3f} s ({q[i, k]:.6g} rad, "
+                                                 f"limits {low[k]:.6g}..{high[k]:.6g} rad)")

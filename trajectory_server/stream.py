@@ -1,0 +1,77 @@
+"""A fixed-rate tick loop on absolute deadlines: no drift, missed ticks skipped and counted.
+
+The ROS node runs one in its own thread. An rclpy timer alone drifts on these machines (see
+ROS_WHEELS.md: overruns are dropped and only ~93-96 % of 1 kHz is delivered); here tick k is due at
+epoch + k/rate exactly, the thread sleeps to ~200 us before it and busy-waits the rest.
+No ROS imports.
+"""
+
+import threading
+
+SPIN_NS = 200_000
+"""The last stretch before a deadline is busy-waited (sleep wakes up late by tens of us)."""
+START_DELAY_NS = 50_000_000
+"""Tick 0 is due this long after the loop is made, so that start-up work does not count as
+missed ticks."""
+
+
+class TickLoop:
+    """Calls `tick(k, deadline_ns)` for k = 0, 1, 2, ... at deadline_ns = epoch_ns + k/rate
+    (epoch_ns: by default START_DELAY_NS from now).
+
+    `now_ns` is the clock the deadlines are on (the node's ROS clock). A tick that cannot start
+    before the next one is due is skipped and counted in `missed`: a stall never produces a burst
+    of late ticks.
+    """
+
+    def __init__(self, rate_hz, now_ns, tick, epoch_ns=None):
+        self.rate_hz = float(rate_hz)
+        self._now_ns = now_ns
+        self._tick = tick
+        self.epoch_ns = now_ns() + START_DELAY_NS if epoch_ns is None else epoch_ns
+        self.missed = 0
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="trajectory_server-stream",
+                                        daemon=True)
+
+    def deadline_ns(self, k):
+        """When tick k is due: epoch + k/rate, in integer nanoseconds."""
+        return self.epoch_ns + round(k * 1e9 / self.rate_hz)
+
+    def index_at_or_after(self, t_ns):
+        """The first tick due at or after t_ns."""
+        k = max(0, int((t_ns - self.epoch_ns) * self.rate_hz // 1e9))
+        while self.deadline_ns(k) < t_ns:
+            k += 1
+        return k
+
+    def start(self):
+        self._thread.start()
+
+    def stop(self):
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=2.0)
+
+    def _run(self):
+        k = 0
+        while not self._stop.is_set():
+            deadline = self.deadline_ns(k)
+            remaining = deadline - self._now_ns()
+            if remaining > SPIN_NS:
+                if self._stop.wait((remaining - SPIN_NS) / 1e9):
+                    break
+            while self._now_ns() < deadline:
+                pass
+            now = self._now_ns()
+            if now >= self.deadline_ns(k + 1):
+                # The machine stalled past the next deadline: skip to the latest tick that is due.
+                latest = self.index_at_or_after(now + 1) - 1
+                self.missed += latest - k
+                k = latest
+                continue
+            self._tick(k, deadline)
+            self.sent += 1
+            k += 1
+
