@@ -14,9 +14,10 @@ def main(argv=None):
         description="Smooth, limit-respecting joint trajectories (radians, seconds). With no "
                     "command (or with --ros-args ...) it runs the node.")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
-    demo = commands.add_parser("demo", help="the main job: plan the lecture's worked examples, "
-                               "print them and plot them")
-    demo.add_argument("--out", default="runs", help="folder for the PNG plots (default: runs)")
+    demo = commands.add_parser("demo", help="the main job: run the node with the panda, a "
+                               "follower and a sequence of goals; print a table, plot the run")
+    demo.add_argument("--out", default="runs", help="folder for the PNG plot (default: runs)")
+    demo.add_argument("--rate", type=float, default=100.0, help="rate_hz of the node (100)")
     lecture = commands.add_parser("lecture", help="plan the lecture's worked examples, print "
                                   "them as tables and plot them (no ROS)")
     lecture.add_argument("--out", default="runs", help="folder for the PNG plots (default: runs)")
@@ -38,9 +39,8 @@ def main(argv=None):
                       help="seconds to wait for the final status (default 120)")
     args = parser.parse_args(argv)
     if args.command == "demo":
-        from .lecture import report
-        report(args.out)
-        return 0
+        from .demo import run
+        return run(args.out, args.rate)
     if args.command == "lecture":
         from .lecture import report
         report(args.out)

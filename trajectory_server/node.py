@@ -11,6 +11,7 @@ Units: radians, seconds; every stamp is on the node's ROS clock.
 
 import itertools
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -37,6 +38,10 @@ from .stream import TickLoop
 
 NODE_NAME = "trajectory_server"
 STATE_PERIOD = 1.0  # seconds between `event: state` statuses
+GIL_SWITCH_INTERVAL = 1e-4  # seconds
+MIN_PLAN_MARGIN, MAX_PLAN_MARGIN = 0.0005, 0.05
+"""Seconds between a goal's arrival and the first tick its plan may start on: 1.5 times the last
+planning time, within these bounds (twice it after a plan that came too late for its tick)."""
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 # name: (default, description). None: empty, filled in from the robot at start-up.
@@ -126,7 +131,8 @@ class TrajectoryServer(Node):
         self._active = None
         self._last_tick = -1
         self._goal_ids = itertools.count(1)
-        self._plan_margin = 0.002  # seconds from now to the first tick a new plan may start on
+        self._plan_margin = MIN_PLAN_MARGIN  # seconds from now to the first tick a plan may use
+        self._warm_up()
         self._state_timer = self.create_timer(STATE_PERIOD, self._publish_state)
         self._loop = TickLoop(self.rate_hz, self._now_ns, self._on_tick)
         self._epoch_ns = self._loop.epoch_ns
@@ -135,6 +141,16 @@ class TrajectoryServer(Node):
             f"streaming {j} joints of {self.robot.name} at {self.rate_hz:g} Hz on "
             f"{self.resolve_topic_name('~/joint_setpoints')}; goals on "
             f"{self.resolve_topic_name('~/joint_trajectory')}")
+
+    def _warm_up(self):
+        """Plan once with every interpolator, so that the first goal does not pay for first use
+        (imports, caches) in its latency."""
+        _, limits = self._planning()
+        for method in METHODS:
+            goal = JointGoal(self.joint_names[:1], [[float(self._motion.hold_positions[0])
+                                                     + 1e-3]], [0.0])
+            plan_joint_goal(goal, self.joint_names, self._motion, 0.0, limits,
+                            Settings(interpolator=method), 1.0 / self.rate_hz)
 
     # --- parameters ----------------------------------------------------------------------------
 
@@ -309,9 +325,10 @@ class TrajectoryServer(Node):
                     dropped = [p.goal for p in self._pending if p.start > start and p.goal]
                     pending = Pending(start, motion, goal)
                     self._pending = [p for p in self._pending if p.start <= start] + [pending]
-                    self._plan_margin = max(0.001, 0.8 * self._plan_margin + 0.4 * spent)
+                    self._plan_margin = min(max(MIN_PLAN_MARGIN, 0.5 * self._plan_margin,
+                                                1.5 * spent), MAX_PLAN_MARGIN)
                     return pending, dropped
-            self._plan_margin = max(2 * self._plan_margin, 2 * spent)
+            self._plan_margin = min(max(self._plan_margin, 2 * spent), MAX_PLAN_MARGIN)
         raise GoalRejected("busy", "the stream moved on before the plan was ready, 8 times")
 
     # --- goals ---------------------------------------------------------------------------------
@@ -429,6 +446,9 @@ class TrajectoryServer(Node):
 
 
 def main(args=None):
+    # The stream thread must get the GIL back within a fraction of a period when it wakes up,
+    # not after CPython's default 5 ms switch interval while a goal is being planned.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL)
     rclpy.init(args=args)
     node = None
     try:

@@ -2,14 +2,16 @@
 
 The ROS node runs one in its own thread. An rclpy timer alone drifts on these machines (see
 ROS_WHEELS.md: overruns are dropped and only ~93-96 % of 1 kHz is delivered); here tick k is due at
-epoch + k/rate exactly, the thread sleeps to ~200 us before it and busy-waits the rest.
+epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits the rest.
 No ROS imports.
 """
 
 import threading
 
-SPIN_NS = 200_000
-"""The last stretch before a deadline is busy-waited (sleep wakes up late by tens of us)."""
+MAX_SPIN_NS = 1_000_000
+"""The last stretch before a deadline is busy-waited: a fifth of the period, at most 1 ms (on
+these VMs a sleep wakes up ~120 us late at the median and more than 200 us late one time in
+ten). So the busy-wait costs about a fifth of a core at any rate."""
 START_DELAY_NS = 50_000_000
 """Tick 0 is due this long after the loop is made, so that start-up work does not count as
 missed ticks."""
@@ -31,6 +33,7 @@ class TickLoop:
         self.epoch_ns = now_ns() + START_DELAY_NS if epoch_ns is None else epoch_ns
         self.missed = 0
         self.sent = 0
+        self._spin_ns = min(MAX_SPIN_NS, round(0.2e9 / self.rate_hz))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="trajectory_server-stream",
                                         daemon=True)
@@ -59,8 +62,8 @@ class TickLoop:
         while not self._stop.is_set():
             deadline = self.deadline_ns(k)
             remaining = deadline - self._now_ns()
-            if remaining > SPIN_NS:
-                if self._stop.wait((remaining - SPIN_NS) / 1e9):
+            if remaining > self._spin_ns:
+                if self._stop.wait((remaining - self._spin_ns) / 1e9):
                     break
             while self._now_ns() < deadline:
                 pass

@@ -1,0 +1,196 @@
+"""Benchmark of the setpoint stream: the node at 100, 500 and 1000 Hz for 10 s each, with this
+process as the subscriber, against a plain rclpy timer node publishing the same message; and the
+latency from publishing a goal to receiving the first setpoint of its plan.
+
+    .venv/bin/python bench/bench_stream.py [--seconds 10] [--rates 100,500,1000]
+
+Targets (issue 3): at 1000 Hz, delivered setpoints/s well above the plain timer (aim >= 990)
+and a median period error <= 50 us; latency <= one period + 1 ms.
+"""
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(100, 199)))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import rclpy  # noqa: E402
+from builtin_interfaces.msg import Duration  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+PLAIN_TIMER = """
+import sys, rclpy
+from sensor_msgs.msg import JointState
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node("plain_timer")
+pub = node.create_publisher(JointState, "/plain_timer/joint_setpoints",
+                            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+names = [f"panda_joint{k}" for k in range(1, 8)]
+def tick():
+    msg = JointState(name=names, position=[0.0] * 7, velocity=[0.0] * 7)
+    msg.header.stamp = node.get_clock().now().to_msg()
+    pub.publish(msg)
+node.create_timer(1.0 / float(sys.argv[1]), tick)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, Exception):
+    pass
+"""
+
+
+def cpu_seconds(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def stop(process):
+    process.send_signal(signal.SIGINT)
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+
+
+def measure(node, topic, process, rate, seconds):
+    """Receive `topic` for `seconds`; delivered rate, period error, CPU of `process`."""
+    received = []
+    sub = node.create_subscription(
+        JointState, topic, lambda m: received.append(
+            (time.perf_counter(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    end = time.monotonic() + 30
+    while not received and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(0.5)
+    received.clear()
+    cpu0, t0 = cpu_seconds(process.pid), time.monotonic()
+    while time.monotonic() - t0 < seconds:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    elapsed = time.monotonic() - t0
+    cpu = (cpu_seconds(process.pid) - cpu0) / elapsed
+    node.destroy_subscription(sub)
+    arrivals = np.array([r[0] for r in received])
+    stamps = np.array([r[1] for r in received])
+    error = np.abs(np.diff(arrivals) - 1.0 / rate) * 1e6
+    # Delivered: setpoints per second of their own stamps (a backlog in this subscriber does not
+    # inflate it); the period error is what this subscriber sees between arrivals.
+    return dict(delivered=(len(stamps) - 1) / (stamps[-1] - stamps[0]),
+                p50=np.percentile(error, 50), p99=np.percentile(error, 99), max=error.max(),
+                cpu=100 * cpu)
+
+
+def missed_ticks(node, seconds=1.5):
+    """The node's missed-tick counter from its next `event: state` status."""
+    states = []
+    sub = node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
+                                   lambda m: states.append({kv.key: kv.value for kv in m.values}),
+                                   10)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not any(s.get("event") == "state" for s in states):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_subscription(sub)
+    state = [s for s in states if s.get("event") == "state"]
+    return int(state[-1]["missed_ticks"]) if state else -1
+
+
+def latency(node, rate, trials=10):
+    """Seconds from publishing a goal to receiving the first setpoint stamped at or after the
+    start of its plan (from the `accepted` status)."""
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    arrivals, statuses = [], []
+    node.create_subscription(JointState, "/trajectory_server/joint_setpoints", lambda m: arrivals.append(
+        (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, time.perf_counter())), qos)
+    node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
+                             lambda m: statuses.append({kv.key: kv.value for kv in m.values}), qos)
+    goals = node.create_publisher(JointTrajectory, "/trajectory_server/joint_trajectory", qos)
+    while goals.get_subscription_count() == 0:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    results = []
+    for i in range(trials):
+        tag = f"latency-{i}"
+        msg = JointTrajectory(joint_names=["panda_joint1"])
+        msg.header.frame_id = tag
+        msg.points = [JointTrajectoryPoint(positions=[0.3 * (-1) ** i], time_from_start=Duration(
+            sec=1))]
+        for _ in range(20):
+            rclpy.spin_once(node, timeout_sec=0.01)
+        del arrivals[:], statuses[:]
+        sent = time.perf_counter()
+        goals.publish(msg)
+        start_ns, seen = None, 0
+        end = time.monotonic() + 3
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.001)
+            if start_ns is None:
+                accepted = [s for s in statuses if s.get("client_tag") == tag and
+                            s.get("event") == "accepted"]
+                if not accepted:
+                    continue
+                start_ns = round(float(accepted[0]["start"]) * 1e9)
+            first = [r for s, r in arrivals[seen:] if s >= start_ns - 1000]
+            seen = len(arrivals)
+            if first:
+                results.append(first[0] - sent)
+                break
+        time.sleep(1.1)
+    return np.array(results)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--rates", default="100,500,1000")
+    args = parser.parse_args()
+    rclpy.init()
+    node = rclpy.create_node("bench_stream")
+    print(f"# bench_stream: {args.seconds:g} s per rate, {os.cpu_count()} cores, "
+          f"Python {sys.version.split()[0]}")
+    print("| publisher | rate Hz | delivered /s | missed ticks | period error p50 us | p99 us | "
+          "max us | CPU % of a core |")
+    print("|---|---|---|---|---|---|---|---|")
+    for rate in (float(r) for r in args.rates.split(",")):
+        server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
+                                   f"rate_hz:={rate}"], stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+        before = None
+        try:
+            result = measure(node, "/trajectory_server/joint_setpoints", server, rate,
+                             args.seconds)
+            before = missed_ticks(node)
+            lat = latency(node, rate) if rate == max(float(r) for r in args.rates.split(",")) \
+                else None
+        finally:
+            stop(server)
+        print(f"| trajectory_server | {rate:g} | {result['delivered']:.1f} | {before} "
+              f"(whole run) | {result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
+              f"{result['cpu']:.0f} |", flush=True)
+        plain = subprocess.Popen([sys.executable, "-c", PLAIN_TIMER, str(rate)])
+        try:
+            result = measure(node, "/plain_timer/joint_setpoints", plain, rate, args.seconds)
+        finally:
+            stop(plain)
+        print(f"| plain rclpy timer | {rate:g} | {result['delivered']:.1f} | - | "
+              f"{result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
+              f"{result['cpu']:.0f} |", flush=True)
+        if lat is not None and len(lat):
+            print(f"\nlatency goal -> first setpoint of its plan at {rate:g} Hz over {len(lat)} "
+                  f"goals: median {np.median(lat) * 1e3:.2f} ms, max {lat.max() * 1e3:.2f} ms "
+                  f"(target <= {1e3 / rate + 1:.1f} ms)\n")
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

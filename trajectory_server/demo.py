@@ -1,0 +1,173 @@
+"""`trajectory_server demo`: the node with the default panda, a follower that subscribes to the
+setpoints as a controller would, and a sequence of goals that shows the interpolators. Prints a
+table of the run and writes a PNG plot of it. Radians and seconds (degrees where the lecture's
+example is quoted)."""
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+SERVER = "/trajectory_server"
+JOINTS = ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4"]
+
+
+def _steps(deg):
+    return [math.radians(d) for d in deg]
+
+
+def run(out_dir="runs", rate_hz=100.0):
+    """Run the demo; returns 0 when every goal ended as planned."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if "ROS_DOMAIN_ID" not in os.environ:  # keep to ourselves unless told otherwise
+        os.environ["ROS_DOMAIN_ID"] = str(random.randint(100, 199))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    print(f"starting the node (panda, {rate_hz:g} Hz, ROS_DOMAIN_ID="
+          f"{os.environ['ROS_DOMAIN_ID']})", flush=True)
+    server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
+                               f"rate_hz:={rate_hz}"], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    import rclpy
+    rclpy.init()
+    try:
+        return _sequence(rclpy, out_dir, rate_hz)
+    finally:
+        rclpy.try_shutdown()
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+
+
+def _sequence(rclpy, out_dir, rate_hz):
+    from builtin_interfaces.msg import Duration
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from rclpy.parameter import Parameter, parameter_value_to_python
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from .client import GoalClient
+    from .plotting import plot_profiles
+
+    node = rclpy.create_node("trajectory_server_demo")
+    setpoints = []  # the follower: what a controller would receive
+
+    def follow(msg):
+        setpoints.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
+                          list(msg.position), list(msg.velocity)))
+
+    node.create_subscription(JointState, f"{SERVER}/joint_setpoints", follow,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    client = GoalClient(node, SERVER)
+    if not client.wait_for_server(timeout=60):
+        print("the node did not come up", file=sys.stderr)
+        return 1
+    set_parameters = node.create_client(SetParameters, f"{SERVER}/set_parameters")
+    get_parameters = node.create_client(GetParameters, f"{SERVER}/get_parameters")
+
+    def call(service, request):
+        service.wait_for_service(timeout_sec=10)
+        future = service.call_async(request)
+        client.spin_until(future.done, 10)
+        return future.result()
+
+    def configure(**values):
+        call(set_parameters, SetParameters.Request(parameters=[
+            (Parameter(k, Parameter.Type.DOUBLE_ARRAY, v) if v == [] else Parameter(k, value=v))
+            .to_parameter_msg() for k, v in values.items()]))
+
+    def goal(joints, points, times=None):
+        msg = JointTrajectory(joint_names=joints)
+        for i, positions in enumerate(points):
+            ns = round((times[i] if times else 0.0) * 1e9)
+            msg.points.append(JointTrajectoryPoint(positions=positions, time_from_start=Duration(
+                sec=ns // 10**9, nanosec=ns % 10**9)))
+        return msg
+
+    reply = call(get_parameters, GetParameters.Request(names=["max_velocity", "max_acceleration",
+                                                               "velocity_scaling",
+                                                               "acceleration_scaling"]))
+    v_max, a_max, v_scale, a_scale = (parameter_value_to_python(v) for v in reply.values)
+    v_max, a_max = np.array(v_max) * v_scale, np.array(a_max) * a_scale
+    client.spin_until(lambda: len(setpoints) > 10, 10)
+    home = np.array(setpoints[-1][1])
+    print("home:", np.round(home, 4).tolist(), "rad")
+
+    runs = []  # (label, tag)
+
+    def send(label, msg, wait=True):
+        tag = client.publish(msg)
+        runs.append((label, tag))
+        if wait:
+            client.final_status(tag, 60)
+        return tag
+
+    lecture = _steps([10, 35, 25, 10])
+    send("joint 1 to 10° (quintic, timed from the limits)", goal(["panda_joint1"],
+                                                                   [[lecture[0]]]))
+    configure(interpolator="lspb", blend_acceleration=[math.radians(50)])
+    send("lecture LSPB 10°, 35°, 25°, 10° (2, 1, 3 s; |a| = 50°/s²)",
+         goal(["panda_joint1"], [[lecture[1]], [lecture[2]], [lecture[3]]], [2.0, 3.0, 6.0]))
+    configure(interpolator="quintic", blend_acceleration=[])
+    pose = (home[:4] + [0.4, 0.3, -0.3, 0.4]).tolist()
+    send("4-joint quintic through a via point (1.5, 3 s)",
+         goal(JOINTS, [(home[:4] + [0.2, 0.15, -0.15, 0.2]).tolist(), pose], [1.5, 3.0]))
+    send("4-joint goal timed from the limits", goal(JOINTS, [(home[:4] - [0.5, 0.2, 0.3, 0.2])
+                                                             .tolist()]))
+    first = send("a long goal ...", goal(JOINTS, [(home[:4] + [1.2, 0.5, 0.6, 0.5]).tolist()],
+                                         [4.0]), wait=False)
+    client.spin_until(lambda: False, 1.5)
+    send("... preempted mid-motion by a goal home", goal(JOINTS, [home[:4].tolist()], [2.5]))
+    client.final_status(first, 5)
+    client.spin_until(lambda: False, 1.2)  # one more state status
+
+    return _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profiles)
+
+
+def _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profiles):
+    print("\ngoal                                                         outcome     "
+          "duration [s]  time scale")
+    ok = True
+    starts = []
+    for label, tag in runs:
+        events = {s["event"]: s for s in client.events(tag)}
+        accepted = events.get("accepted", {})
+        final = next((e for e in ("succeeded", "preempted", "rejected", "canceled")
+                      if e in events), "no answer")
+        expected = "preempted" if label.endswith("...") else "succeeded"
+        ok &= final == expected
+        if "start" in accepted:
+            starts.append(float(accepted["start"]))
+        print(f"{label:<60} {final:<11} {float(accepted.get('duration', 'nan')):>12.3f}  "
+              f"{float(accepted.get('time_scale', 'nan')):>10.4g}")
+    stamps = np.array([s[0] for s in setpoints], dtype=np.int64)
+    q = np.array([s[1] for s in setpoints])
+    qd = np.array([s[2] for s in setpoints])
+    t = (stamps - stamps[0]) * 1e-9
+    qdd = np.gradient(qd, t, axis=0)
+    state = [s for s in client.statuses if s["event"] == "state"]
+    missed = state[-1]["missed_ticks"] if state else "?"
+    print("\njoint          peak |v| [rad/s]  max_velocity  peak |a| [rad/s²]  max_acceleration")
+    for k in range(q.shape[1]):
+        print(f"panda_joint{k + 1:<3} {np.abs(qd[:, k]).max():>16.4f}  {v_max[k]:>12.4f}  "
+              f"{np.abs(qdd[:, k]).max():>17.4f}  {a_max[k]:>16.4f}")
+    span = t[-1]
+    print(f"\nsetpoints received: {len(t)} over {span:.2f} s: {(len(t) - 1) / span:.2f} Hz "
+          f"(rate_hz {rate_hz:g}); missed ticks (node): {missed}")
+    path = out_dir / "demo_run.png"
+    plot_profiles(path, t, q, qd, qdd, "trajectory_server demo: setpoints as the follower got "
+                  "them", [f"joint {k + 1}" for k in range(q.shape[1])],
+                  knot_times=[s - stamps[0] * 1e-9 for s in starts],
+                  max_velocity=v_max, max_acceleration=a_max)
+    print(f"wrote {path} (acceleration from finite differences of the setpoint velocities)")
+    print("demo:", "every goal ended as planned" if ok else "SOME GOAL DID NOT END AS PLANNED")
+    return 0 if ok else 1
