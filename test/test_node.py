@@ -84,6 +84,24 @@ def test_scheduled_start_holds_until_the_stamp(harness):
     assert q[-1, 2] == pytest.approx(0.2, abs=1e-12)
 
 
+def test_joints_left_out_brake_to_rest_when_moving(harness):
+    h = harness
+    settle(h)
+    v_max, a_max = limits(h)
+    first = h.client.publish(h.goal([J1, J2], [[1.2, 0.3]]))
+    assert h.accepted(first)["event"] == "accepted"
+    h.spin(0.5)
+    moving, _ = h.last_state()
+    second = h.client.publish(h.goal([J3], [[0.3]], [1.5]))
+    assert h.client.final_status(second, 10)["event"] == "succeeded"
+    h.spin(0.1)
+    t, q, qd = h.arrays(origin_ns=h.setpoints[0][0])
+    assert_no_jump(t, q, qd, v_max, a_max)
+    assert np.all(qd[-1] == 0) and q[-1, 2] == pytest.approx(0.3, abs=1e-12)
+    assert 0 < abs(q[-1, 0] - moving[0]) < 0.5  # joint 1 stopped, short of its old goal
+    assert abs(q[-1, 0] - 1.2) > 1e-3
+
+
 def test_timing_from_the_limits(harness):
     h = harness
     settle(h)
@@ -186,6 +204,7 @@ BAD_GOALS = [
     ("not_finite", dict(joints=[J1], positions=[[float("nan")]])),
     ("not_finite", dict(joints=[J1], positions=[[float("inf")]], times=[1.0])),
     ("time_not_increasing", dict(joints=[J1], positions=[[0.1], [0.2]], times=[1.0, 1.0])),
+    ("negative_time", dict(joints=[J1], positions=[[0.1], [0.2]], times=[-1.0, 1.0])),
     ("start_mismatch", dict(joints=[J1], positions=[[0.9], [0.2]], times=[0.0, 1.0])),
     ("position_limit", dict(joints=[J4 := "panda_joint4"], positions=[[0.0]])),
     ("velocity_limit", None),  # needs on_limit=reject, below

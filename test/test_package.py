@@ -7,6 +7,8 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from conftest import Harness, stop_server
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -20,7 +22,7 @@ def test_package_xml_is_format_3_and_declares_runtime_dependencies():
     assert (ROOT / "resource" / "trajectory_server").exists()
 
 
-def test_colcon_builds_the_package_and_the_executable_starts(tmp_path):
+def test_colcon_builds_the_package_and_the_executable_starts(tmp_path, ros):
     colcon = Path(sys.executable).with_name("colcon")
     workspace = tmp_path / "ws"
     source = workspace / "src" / "trajectory_server"
@@ -46,3 +48,14 @@ def test_colcon_builds_the_package_and_the_executable_starts(tmp_path):
                             "print(trajectory_server.__file__)"], cwd=tmp_path, env=env,
                            capture_output=True, text=True, timeout=120)
     assert str(install) in where.stdout or str(workspace / "build") in where.stdout
+    # The built node runs and streams (as `ros2 run trajectory_server trajectory_server` would).
+    node = subprocess.Popen([sys.executable, str(executable), "--ros-args", "-r",
+                             "__node:=colcon_built"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    harness = Harness(ros, "/colcon_built")
+    try:
+        harness.wait_ready()
+    finally:
+        harness.destroy()
+        output = stop_server(node)
+    assert "streaming 7 joints of panda" in output

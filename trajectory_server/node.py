@@ -456,6 +456,9 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as error:  # a bad start-up parameter or robot: say which, no traceback
+        print(f"trajectory_server: {error}", file=sys.stderr)
+        return 2
     finally:
         if node is not None:
             node.shutdown()
