@@ -121,7 +121,8 @@ class Harness:
         reply = self.call(self._get, GetParameters.Request(names=list(names)))
         return [parameter_value_to_python(v) for v in reply.values]
 
-    def goal(self, joints, positions, times=None, stamp=None, tag=None, velocities=None):
+    def goal(self, joints, positions, times=None, stamp=None, tag=None, velocities=None,
+             accelerations=None):
         """A JointTrajectory; times None: all zero (timing from the limits)."""
         from builtin_interfaces.msg import Duration, Time
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -137,6 +138,8 @@ class Harness:
                                                                   nanosec=ns % 10**9))
             if velocities is not None:
                 point.velocities = [float(x) for x in velocities[i]]
+            if accelerations is not None:
+                point.accelerations = [float(x) for x in accelerations[i]]
             msg.points.append(point)
         return msg
 

@@ -198,6 +198,8 @@ BAD_GOALS = [
     ("positions_length", dict(joints=[J1, J2], positions=[[0.1]])),
     ("velocities_length", dict(joints=[J1], positions=[[0.1]], times=[1.0],
                                velocities=[[0.0, 0.0]])),
+    ("accelerations_length", dict(joints=[J1], positions=[[0.1]], times=[1.0],
+                                  accelerations=[[0.0, 0.0, 0.0]])),
     ("unknown_joint", dict(joints=["elbow"], positions=[[0.1]])),
     ("duplicate_joint", dict(joints=[J1, J1], positions=[[0.1, 0.1]])),
     ("empty_joint_names", dict(joints=[], positions=[[]])),
@@ -225,7 +227,7 @@ def test_every_bad_goal_is_rejected_and_harmless(harness):
         offset = goal.pop("stamp_offset", None)
         msg = h.goal(goal["joints"], goal["positions"], goal.get("times"),
                      stamp=None if offset is None else time.time() + offset,
-                     velocities=goal.get("velocities"))
+                     velocities=goal.get("velocities"), accelerations=goal.get("accelerations"))
         tag, final = h.send(msg, timeout=10)
         assert final is not None and final["event"] == "rejected", (reason, final)
         assert final["reason"] == reason, (reason, final)
