@@ -8,7 +8,8 @@ def test_demo_runs_every_goal_as_planned_and_plots(tmp_path):
     result = subprocess.run([sys.executable, "-m", "trajectory_server", "demo", "--out",
                              str(tmp_path)], capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "every goal ended as planned" in result.stdout
+    assert "every goal ended as planned, and the recording checks clean" in result.stdout
+    assert "PASS" in result.stdout and list(tmp_path.glob("demo_*.mcap"))
     assert "lecture LSPB" in result.stdout and "preempted" in result.stdout
     assert (tmp_path / "demo_run.png").stat().st_size > 10_000
 

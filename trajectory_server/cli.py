@@ -37,7 +37,34 @@ def main(argv=None):
                       help="the node's fully qualified name (default /trajectory_server)")
     send.add_argument("--timeout", type=float, default=120.0,
                       help="seconds to wait for the final status (default 120)")
-    args = parser.parse_args(argv)
+    check = commands.add_parser("check", help="verify a recorded run offline (exit 0 PASS, 1 "
+                                "violation, 2 unreadable); see check --help", add_help=False)
+    check.add_argument("arguments", nargs=argparse.REMAINDER)
+    replay = commands.add_parser("replay", help="republish a recording onto its topics with its "
+                                 "timing, like ros2 bag play")
+    replay.add_argument("recording")
+    replay.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    replay.add_argument("--topics", help="comma-separated topics (or suffixes) to replay")
+    replay.add_argument("--loop", action="store_true", help="start over at the end")
+    plot = commands.add_parser("plot", help="plot a recording, or compare the interpolators "
+                               "on one goal")
+    plot.add_argument("recording", nargs="?", help="RUN.mcap")
+    plot.add_argument("-o", "--output", required=True, help="PNG file to write")
+    plot.add_argument("--compare", metavar="GOAL.yaml",
+                      help="a JointTrajectory goal (the YAML ros2 topic pub takes; its first "
+                           "point is the start): plan it with every interpolator side by side")
+    plot.add_argument("--robot", default="panda",
+                      help="whose joint limits --compare uses (default panda)")
+    args, extra = parser.parse_known_args(argv)
+    if extra and args.command != "check":
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "check":
+        from .check import main as check_main
+        return check_main(argv[1:])
+    if args.command == "replay":
+        return _replay(args)
+    if args.command == "plot":
+        return _plot(parser, args)
     if args.command == "demo":
         from .demo import run
         return run(args.out, args.rate)
@@ -49,6 +76,62 @@ def main(argv=None):
         return _send(parser, args)
     parser.print_help()
     return 2
+
+
+def _replay(args):
+    import rclpy
+
+    from .recording import RecordingError
+    from .replay import replay
+    rclpy.init()
+    node = rclpy.create_node("trajectory_server_replay")
+    try:
+        count = replay(node, args.recording, rate=args.rate, loop=args.loop,
+                       topics=args.topics.split(",") if args.topics else None)
+        print(f"replayed {count} messages from {args.recording}")
+        return 0
+    except (RecordingError, OSError) as error:
+        print(f"trajectory_server replay: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _plot(parser, args):
+    from .plotting import plot_comparison, plot_recording
+    if args.compare:
+        import numpy as np
+        from trajectory_msgs.msg import JointTrajectory
+
+        from .messages import message_from_yaml
+        from .robot import load_robot
+        try:
+            with open(args.compare) as f:
+                goal = message_from_yaml(JointTrajectory, f.read())
+        except (OSError, ValueError) as error:
+            parser.error(f"plot --compare: {error}")
+        robot = load_robot(args.robot)
+        index = [robot.joint_names.index(n) for n in goal.joint_names]
+        positions = np.array([p.positions for p in goal.points])
+        times = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
+                          for p in goal.points])
+        plot_comparison(positions, times if np.any(times) else None, args.output,
+                        robot.max_velocity[index], robot.max_acceleration[index],
+                        list(goal.joint_names))
+    elif args.recording:
+        from .recording import RecordingError, read_recording
+        try:
+            plot_recording(read_recording(args.recording), args.output)
+        except (RecordingError, OSError, ValueError) as error:
+            print(f"trajectory_server plot: {error}", file=sys.stderr)
+            return 2
+    else:
+        parser.error("plot: give RUN.mcap or --compare GOAL.yaml")
+    print(f"wrote {args.output}")
+    return 0
 
 
 def _goal_from_arguments(parser, args):

@@ -22,8 +22,14 @@ def _steps(deg):
     return [math.radians(d) for d in deg]
 
 
+MISSED_TICKS_ALLOWED = 0.05
+"""The share of ticks the recorded stream may have missed (machine stalls: the node skips and
+counts them) for the demo's check to pass."""
+
+
 def run(out_dir="runs", rate_hz=100.0):
-    """Run the demo; returns 0 when every goal ended as planned."""
+    """Run the demo: goals, a recording, its check and its plot. Returns 0 when every goal ended
+    as planned and the check passed."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if "ROS_DOMAIN_ID" not in os.environ:  # keep to ourselves unless told otherwise
         os.environ["ROS_DOMAIN_ID"] = str(random.randint(100, 199))
@@ -31,23 +37,49 @@ def run(out_dir="runs", rate_hz=100.0):
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f"starting the node (panda, {rate_hz:g} Hz, ROS_DOMAIN_ID="
           f"{os.environ['ROS_DOMAIN_ID']})", flush=True)
+    recording = out_dir / time.strftime("demo_%Y%m%dT%H%M%SZ.mcap", time.gmtime())
     server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
-                               f"rate_hz:={rate_hz}"], stdout=subprocess.PIPE,
+                               f"rate_hz:={rate_hz}", "-p", "record:=true", "-p",
+                               f"record_path:={recording}"], stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     import rclpy
     rclpy.init()
     try:
-        return _sequence(rclpy, out_dir, rate_hz)
+        goals_ok = _sequence(rclpy, rate_hz)
     finally:
         rclpy.try_shutdown()
-        server.send_signal(signal.SIGINT)
+        server.send_signal(signal.SIGINT)  # the node closes the recording complete
         try:
-            server.wait(timeout=10)
+            server.wait(timeout=20)
         except subprocess.TimeoutExpired:
             server.kill()
+    return _verify(recording, out_dir, goals_ok)
 
 
-def _sequence(rclpy, out_dir, rate_hz):
+def _verify(path, out_dir, goals_ok):
+    """Check the recording offline, print the verdict, plot it."""
+    from .check import check
+    from .plotting import plot_recording
+    from .recording import read_recording
+
+    recording = read_recording(path)
+    ticks = len(recording.on("/joint_setpoints"))
+    allowed = int(MISSED_TICKS_ALLOWED * ticks)
+    print(f"\nrecorded {len(recording.messages)} messages to {path}; "
+          f"trajectory_server check (allowing {allowed} missed ticks, "
+          f"{MISSED_TICKS_ALLOWED:.0%}: this kind of VM stalls now and then):")
+    report = check(path, {"max_missed_ticks": allowed})
+    print(report.format())
+    plot = out_dir / "demo_run.png"
+    plot_recording(recording, plot)
+    print(f"wrote {plot}")
+    ok = goals_ok and report.passed
+    print("demo:", "every goal ended as planned, and the recording checks clean" if ok else
+          "SOMETHING DID NOT END AS PLANNED (see above)")
+    return 0 if ok else 1
+
+
+def _sequence(rclpy, rate_hz):
     from builtin_interfaces.msg import Duration
     from rcl_interfaces.srv import GetParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
@@ -56,7 +88,6 @@ def _sequence(rclpy, out_dir, rate_hz):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from .client import GoalClient
-    from .plotting import plot_profiles
 
     node = rclpy.create_node("trajectory_server_demo")
     setpoints = []  # the follower: what a controller would receive
@@ -130,14 +161,15 @@ def _sequence(rclpy, out_dir, rate_hz):
     client.final_status(first, 5)
     client.spin_until(lambda: False, 1.2)  # one more state status
 
-    return _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profiles)
+    return _report(client, runs, setpoints, v_max, a_max, rate_hz)
 
 
-def _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profiles):
+def _report(client, runs, setpoints, v_max, a_max, rate_hz):
+    """The follower's view: each goal's outcome, peaks against limits, rate. True if every goal
+    ended as planned."""
     print("\ngoal                                                         outcome     "
           "duration [s]  time scale")
     ok = True
-    starts = []
     for label, tag in runs:
         events = {s["event"]: s for s in client.events(tag)}
         accepted = events.get("accepted", {})
@@ -145,8 +177,6 @@ def _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profil
                       if e in events), "no answer")
         expected = "preempted" if label.endswith("...") else "succeeded"
         ok &= final == expected
-        if "start" in accepted:
-            starts.append(float(accepted["start"]))
         print(f"{label:<60} {final:<11} {float(accepted.get('duration', 'nan')):>12.3f}  "
               f"{float(accepted.get('time_scale', 'nan')):>10.4g}")
     stamps = np.array([s[0] for s in setpoints], dtype=np.int64)
@@ -163,11 +193,6 @@ def _report(client, runs, setpoints, v_max, a_max, rate_hz, out_dir, plot_profil
     span = t[-1]
     print(f"\nsetpoints received: {len(t)} over {span:.2f} s: {(len(t) - 1) / span:.2f} Hz "
           f"(rate_hz {rate_hz:g}); missed ticks (node): {missed}")
-    path = out_dir / "demo_run.png"
-    plot_profiles(path, t, q, qd, qdd, "trajectory_server demo: setpoints as the follower got "
-                  "them", [f"joint {k + 1}" for k in range(q.shape[1])],
-                  knot_times=[s - stamps[0] * 1e-9 for s in starts],
-                  max_velocity=v_max, max_acceleration=a_max)
-    print(f"wrote {path} (acceleration from finite differences of the setpoint velocities)")
-    print("demo:", "every goal ended as planned" if ok else "SOME GOAL DID NOT END AS PLANNED")
-    return 0 if ok else 1
+    print("the follower got every goal ended as planned" if ok else
+          "SOME GOAL DID NOT END AS PLANNED")
+    return ok

@@ -67,8 +67,11 @@ PARAMETERS = {
     "goal_position_tolerance": (1e-3, "rad: how far a first point at time 0 may be from the "
                                       "current setpoint"),
     "max_points": (10_000, "most points a goal may have"),
+    "record": (False, "record every topic of the node to MCAP; fixed at start-up"),
+    "record_path": ("", "MCAP file or folder (default runs/trajectory_server_<UTC time>.mcap); "
+                        "fixed at start-up"),
 }
-FIXED = ("robot", "joint_names", "rate_hz", "initial_positions")
+FIXED = ("robot", "joint_names", "rate_hz", "initial_positions", "record", "record_path")
 NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling", "goal_position_tolerance")
 NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initial_positions")
 
@@ -115,17 +118,22 @@ class TrajectoryServer(Node):
         initial = self.robot.home[index] if initial is None else initial
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
+        self._lock = threading.Lock()
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._setpoints = self.create_publisher(JointState, "~/joint_setpoints", reliable)
         self._status = self.create_publisher(DiagnosticStatus, "~/status", reliable)
         self._planned = self.create_publisher(JointTrajectory, "~/planned_trajectory", latched)
-        self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_joint_goal,
-                                 reliable)
+        goals = self.create_subscription(JointTrajectory, "~/joint_trajectory",
+                                         self._on_joint_goal, reliable)
+        self._goal_topic = goals.topic_name
+        self._recording_state = "off"
+        self._recorder = self._start_recording(
+            [(self._setpoints, reliable), (self._status, reliable), (self._planned, latched),
+             (goals, reliable)], initial)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
-        self._lock = threading.Lock()
         self._motion = Motion(np.array(initial, dtype=float))
         self._pending = []  # Pending motions in start order; each continues the one before
         self._active = None
@@ -297,7 +305,7 @@ class TrajectoryServer(Node):
         msg = JointState(name=self.joint_names, position=q.tolist(), velocity=qd.tolist())
         msg.header.stamp = Time(sec=deadline_ns // 1_000_000_000,
                                 nanosec=deadline_ns % 1_000_000_000)
-        self._setpoints.publish(msg)
+        self._publish(self._setpoints, msg)
         for old, new in preempted:
             self._final("preempted", old, WARN, f"replaced by goal {new.goal_id}" if new
                         else "replaced by a brake")
@@ -333,7 +341,10 @@ class TrajectoryServer(Node):
 
     # --- goals ---------------------------------------------------------------------------------
 
-    def _on_joint_goal(self, msg):
+    def _on_joint_goal(self, msg, message_info):
+        if self._recorder is not None:
+            self._recorder.write(self._goal_topic, msg, message_info["received_timestamp"],
+                                 message_info["source_timestamp"])
         info = GoalInfo(next(self._goal_ids), msg.header.frame_id, math.inf,
                         self.get_parameter("interpolator").value)
         try:
@@ -403,7 +414,7 @@ class TrajectoryServer(Node):
                 "interpolator": goal.interpolator if goal else ""}
         keys.update(values)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in keys.items()]
-        self._status.publish(status)
+        self._publish(self._status, status)
         text = f"goal {keys['goal_id'] or '-'} {event}: {message}"
         if level == ERROR:  # one call site per severity: rclpy's logger insists
             self.get_logger().error(text)
@@ -421,9 +432,10 @@ class TrajectoryServer(Node):
         values = {"event": "state", "goal_id": str(active.goal_id) if active else "",
                   "client_tag": active.client_tag if active else "",
                   "state": "executing" if active else "idle",
-                  "missed_ticks": str(self._loop.missed), "sent_ticks": str(self._loop.sent)}
+                  "missed_ticks": str(self._loop.missed), "sent_ticks": str(self._loop.sent),
+                  "recording": self._recording_state}
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self._status.publish(status)
+        self._publish(self._status, status)
 
     def _publish_plan(self, pending):
         """The plan's knots (positions, velocities, accelerations, times) from its start state."""
@@ -439,10 +451,54 @@ class TrajectoryServer(Node):
             msg.points.append(JointTrajectoryPoint(
                 positions=q.tolist(), velocities=qd.tolist(), accelerations=qdd.tolist(),
                 time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-        self._planned.publish(msg)
+        self._publish(self._planned, msg)
 
     def shutdown(self):
         self._loop.stop()
+        if self._recorder is not None:
+            self._recorder.close()
+            self.get_logger().info(f"recorded to {self._recorder.path}")
+
+    # --- recording -----------------------------------------------------------------------------
+
+    def _start_recording(self, endpoints, initial):
+        """A Recorder of every topic the node publishes and subscribes, when `record` is set."""
+        if not self._value("record"):
+            return None
+        from .recording import Recorder, default_path
+        path = self._value("record_path") or default_path()
+        parameters = {name: self._value(name) for name in PARAMETERS}
+        parameters.update(joint_names=list(self.joint_names),
+                          initial_positions=[float(v) for v in initial])
+        self._recording_state = str(path)
+        recorder = Recorder(path, parameters, on_error=self._recording_failed)
+        for endpoint, qos in endpoints:
+            recorder.add_topic(endpoint.topic_name, endpoint.msg_type, qos)
+        with self._lock:
+            if recorder.error is None:
+                self._recording_state = str(recorder.path)
+        self.get_logger().info(f"recording to {recorder.path}")
+        return recorder
+
+    def _recording_failed(self, error):
+        """From the recorder's thread: recording has stopped; the stream goes on. Said once as
+        an event, and in every `state` status from then on."""
+        with self._lock:
+            self._recording_state = f"failed: {error}"
+        status = DiagnosticStatus(level=ERROR, name=self.get_fully_qualified_name(),
+                                  hardware_id=self.robot.name,
+                                  message=f"recording stopped: {error}")
+        status.values = [KeyValue(key="event", value="recording_failed"),
+                         KeyValue(key="goal_id", value=""), KeyValue(key="client_tag", value=""),
+                         KeyValue(key="detail", value=str(error))]
+        self._status.publish(status)
+        self.get_logger().error(f"recording stopped: {error}")
+
+    def _publish(self, publisher, msg):
+        publisher.publish(msg)
+        if self._recorder is not None:
+            now = self._now_ns()
+            self._recorder.write(publisher.topic_name, msg, now, now)
 
 
 def main(args=None):

@@ -34,3 +34,69 @@ def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=Non
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_recording(recording, path):
+    """A recording's setpoints: each joint's position, velocity (recorded) and acceleration
+    (finite differences of the velocity) against time, goal starts and the recorded limits."""
+    setpoints = recording.on("/joint_setpoints")
+    if not setpoints:
+        raise ValueError(f"{recording.path}: no setpoints recorded")
+    messages = [m.message for m in setpoints]
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages])
+    t = (stamps - stamps[0]) * 1e-9
+    q = np.array([m.position for m in messages])
+    qd = np.array([m.velocity for m in messages])
+    qdd = np.gradient(qd, t, axis=0) if len(t) > 1 else np.zeros_like(qd)
+    starts = []
+    for m in recording.on("/status"):
+        values = {kv.key: kv.value for kv in m.message.values}
+        if values.get("event") == "accepted" and values.get("start"):
+            starts.append(float(values["start"]) - stamps[0] * 1e-9)
+    parameters = recording.parameters
+
+    def limit(name):
+        value = parameters.get(name)
+        scale = parameters.get(name.replace("max_", "") + "_scaling", 1.0) or 1.0
+        return None if not value else np.array(value, dtype=float) * scale
+
+    plot_profiles(path, t, q, qd, qdd, f"{recording.path.name}: setpoints",
+                  list(messages[0].name), knot_times=starts,
+                  max_velocity=limit("max_velocity"), max_acceleration=limit("max_acceleration"))
+
+
+def plot_comparison(positions, times, path, max_velocity, max_acceleration, labels,
+                    blend_acceleration=None):
+    """The same goal planned with every interpolator, side by side: a column each, position,
+    velocity and acceleration in rows. positions (N, J) rad from the start, times (N,) s or None
+    (from the limits)."""
+    from .interpolation import METHODS, TrajectoryError, plan
+
+    fig, axes = plt.subplots(3, len(METHODS), sharex="col", sharey="row",
+                             figsize=(3.2 * len(METHODS), 7), squeeze=False)
+    for column, method in enumerate(METHODS):
+        top = axes[0, column]
+        try:
+            traj = plan(positions, times, method=method, max_velocity=max_velocity,
+                        max_acceleration=max_acceleration,
+                        blend_acceleration=blend_acceleration if method == "lspb" else None)
+        except TrajectoryError as error:
+            top.set_title(f"{method}: not possible")
+            top.text(0.02, 0.5, str(error), wrap=True, fontsize="x-small",
+                     transform=top.transAxes)
+            continue
+        t = np.linspace(0, traj.duration, 801)
+        for row, values in enumerate(traj.sample(t)):
+            for k, label in enumerate(labels):
+                axes[row, column].plot(t, values[:, k], label=label)
+            axes[row, column].grid(True)
+        top.set_title(f"{method} ({traj.duration:.3g} s)")
+    for row, name in enumerate(("Position [rad]", "Velocity [rad/s]", "Acceleration [rad/s²]")):
+        axes[row, 0].set_ylabel(name)
+    for ax in axes[-1]:
+        ax.set_xlabel("Time [s]")
+    if len(labels) > 1:
+        axes[0, 0].legend(fontsize="x-small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -1,0 +1,396 @@
+"""The MCAP recorder: files that rosbags opens with the values written, rosbag2's layout
+(profile, schemas, QoS metadata, summary, compressed chunks, our metadata record), streaming
+reads of files cut off by kill -9, and write errors that reach on_error instead of the caller.
+No ROS node or DDS: messages are made directly and written at made-up times."""
+
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+import yaml
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from mcap.reader import make_reader
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader, AnyReaderError
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from trajectory_server.recording import (CHUNK_PERIOD, DEFINITION_SEPARATOR, Recorder,
+                                         RecordingError, _dependencies, default_path,
+                                         message_definition, read_recording)
+
+T0 = 1_700_000_000_000_000_000  # ns
+PARAMETERS = {"robot": "panda", "rate_hz": 100.0, "max_velocity": [2.175] * 4 + [2.61] * 3,
+              "initial_positions": np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]),
+              "pass_through": False, "blend_acceleration": None, "max_points": 10000}
+QOS_KEYS = {"history", "depth", "reliability", "durability", "deadline", "lifespan",
+            "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TOPICS = {"/ts/joint_setpoints": (JointState, RELIABLE), "/ts/status": (DiagnosticStatus, RELIABLE),
+          "/ts/planned_trajectory": (JointTrajectory, LATCHED)}
+
+
+def setpoint(k):
+    """Setpoint k, as the node sends it: positions and velocities, effort empty."""
+    msg = JointState(name=[f"panda_joint{i}" for i in range(1, 8)],
+                     position=[0.1 * k + i for i in range(7)], velocity=[0.5 - i for i in range(7)])
+    ns = T0 + k * 10_000_000
+    msg.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+    return msg
+
+
+def status():
+    return DiagnosticStatus(level=DiagnosticStatus.WARN, name="/ts", message="replaced",
+                            hardware_id="panda",
+                            values=[KeyValue(key="event", value="preempted"),
+                                    KeyValue(key="goal_id", value="3")])
+
+
+def trajectory():
+    """Positions-only points end in empty float64 sequences, mid-message and at the end."""
+    msg = JointTrajectory(joint_names=["panda_joint1", "panda_joint2"])
+    msg.header.stamp = Time(sec=1_700_000_000, nanosec=5)
+    msg.points = [JointTrajectoryPoint(positions=[0.1, 0.2], time_from_start=Duration()),
+                  JointTrajectoryPoint(positions=[0.3, 0.4], velocities=[0.0, 0.0],
+                                       time_from_start=Duration(sec=1, nanosec=500))]
+    return msg
+
+
+def record(path, seconds=1.0, parameters=PARAMETERS):
+    """A recording with setpoints at 100 Hz of log time, one status and one plan; returns
+    the path written and [(topic, msg, log time, publish time)]."""
+    written = []
+    with Recorder(path, parameters) as recorder:
+        for topic, (msg_type, qos) in TOPICS.items():
+            recorder.add_topic(topic, msg_type, qos)
+        for k in range(round(seconds * 100)):
+            written.append(("/ts/joint_setpoints", setpoint(k), T0 + k * 10_000_000 + 7_000,
+                            T0 + k * 10_000_000 + 5_000))
+            if k == 3:
+                written.append(("/ts/status", status(), T0 + 30_100_000, T0 + 30_050_000))
+                written.append(("/ts/planned_trajectory", trajectory(), T0 + 30_200_000,
+                                T0 + 30_150_000))
+        for item in written:
+            recorder.write(*item)
+    return recorder.path, written
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    return record(tmp_path_factory.mktemp("rec") / "run.mcap")
+
+
+def same_joint_state(a, b):
+    return (a.header.stamp.sec == b.header.stamp.sec
+            and a.header.stamp.nanosec == b.header.stamp.nanosec
+            and list(a.name) == list(b.name) and list(a.position) == list(b.position)
+            and list(a.velocity) == list(b.velocity) and len(a.effort) == len(b.effort) == 0)
+
+
+def test_rosbags_reads_the_values_written(recorded):
+    path, written = recorded
+    with AnyReader([path]) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            t: f"{m.__module__.split('.')[0]}/msg/{m.__name__}" for t, (m, _) in TOPICS.items()}
+        read = [(c.topic, reader.deserialize(raw, c.msgtype), t)
+                for c, t, raw in reader.messages()]
+    assert [(topic, t) for topic, _, t in read] == sorted(
+        [(topic, log) for topic, _, log, _ in written], key=lambda x: x[1])
+    by_time = {log: msg for _, msg, log, _ in written}
+    for topic, msg, t in read:
+        expected = by_time[t]
+        if topic.endswith("/joint_setpoints"):
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == \
+                (expected.header.stamp.sec, expected.header.stamp.nanosec)
+            assert list(msg.name) == list(expected.name)
+            assert msg.position.tolist() == list(expected.position)
+            assert msg.velocity.tolist() == list(expected.velocity)
+            assert msg.effort.size == 0
+        elif topic.endswith("/status"):
+            assert (msg.level, msg.name, msg.message, msg.hardware_id) == \
+                (1, "/ts", "replaced", "panda")
+            assert [(kv.key, kv.value) for kv in msg.values] == \
+                [("event", "preempted"), ("goal_id", "3")]
+        else:
+            assert msg.joint_names == ["panda_joint1", "panda_joint2"]
+            assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 5)
+            assert [p.positions.tolist() for p in msg.points] == [[0.1, 0.2], [0.3, 0.4]]
+            assert [p.velocities.tolist() for p in msg.points] == [[], [0.0, 0.0]]
+            assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in msg.points] \
+                == [(0, 0), (1, 500)]
+
+
+def test_file_layout_is_rosbag2s(recorded):
+    path, written = recorded
+    with open(path, "rb") as file:
+        reader = make_reader(file)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        metadata = list(reader.iter_metadata())
+    for schema in summary.schemas.values():
+        assert schema.encoding == "ros2msg"
+        package, kind, name = schema.name.split("/")
+        assert kind == "msg"
+        text = schema.data.decode()
+        own = (pathlib.Path(sys.prefix) / "share" / package / "msg" / f"{name}.msg").read_text()
+        assert text.startswith(own)
+        assert f"\n{DEFINITION_SEPARATOR}\nMSG: std_msgs/Header\n" in text or \
+            name == "DiagnosticStatus"
+    assert {s.name for s in summary.schemas.values()} == {
+        "sensor_msgs/msg/JointState", "diagnostic_msgs/msg/DiagnosticStatus",
+        "trajectory_msgs/msg/JointTrajectory"}
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "cdr"
+        profiles = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+        assert isinstance(profiles, list) and profiles
+        for profile in profiles:
+            assert set(profile) == QOS_KEYS
+            assert profile["reliability"] == "reliable" and profile["history"] == "keep_last"
+            for key in ("deadline", "lifespan", "liveliness_lease_duration"):
+                assert set(profile[key]) == {"sec", "nsec"}
+        expected = "transient_local" if channel.topic.endswith("/planned_trajectory") \
+            else "volatile"
+        assert profiles[0]["durability"] == expected
+    statistics = summary.statistics
+    assert statistics.message_count == len(written)
+    assert statistics.channel_count == 3 and statistics.schema_count == 3
+    assert statistics.message_start_time == min(w[2] for w in written)
+    assert statistics.message_end_time == max(w[2] for w in written)
+    assert summary.chunk_indexes and statistics.chunk_count == len(summary.chunk_indexes)
+    for index in summary.chunk_indexes:
+        assert index.compression == "zstd" and index.compressed_size < index.uncompressed_size
+    # one second of log time: the chunks close every CHUNK_PERIOD of log time
+    assert len(summary.chunk_indexes) >= int(1.0 / CHUNK_PERIOD)
+    [record] = [m for m in metadata if m.name == "trajectory_server"]
+    assert record.metadata["max_velocity"] == "[2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]"
+    assert record.metadata["robot"] == "panda"
+    assert record.metadata["blend_acceleration"] == "null"
+    assert yaml.safe_load(record.metadata["initial_positions"]) == \
+        PARAMETERS["initial_positions"].tolist()
+
+
+def test_read_recording_decodes_into_our_classes(recorded):
+    path, written = recorded
+    recording = read_recording(path)
+    assert not recording.truncated and recording.profile == "ros2"
+    assert recording.parameters["max_velocity"] == PARAMETERS["max_velocity"]
+    assert recording.parameters["rate_hz"] == 100.0
+    assert recording.parameters["blend_acceleration"] is None
+    assert [(m.topic, m.log_time, m.publish_time) for m in recording.messages] == \
+        [(topic, log, publish) for topic, _, log, publish in written]
+    for recorded_message, (_, msg, _, _) in zip(recording.messages, written):
+        assert type(recorded_message.message) is type(msg)
+        if isinstance(msg, JointState):
+            assert same_joint_state(recorded_message.message, msg)
+        else:
+            assert recorded_message.message == msg
+    assert len(recording.on("/joint_setpoints")) == 100
+
+
+def test_message_definition_dependencies():
+    text = message_definition(JointTrajectory)
+    assert [line for line in text.splitlines() if line.startswith("MSG: ")] == [
+        "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time",
+        "MSG: trajectory_msgs/JointTrajectoryPoint", "MSG: builtin_interfaces/Duration"]
+    assert text.count(DEFINITION_SEPARATOR + "\n") == 4
+    crafted = textwrap.dedent("""\
+        # a comment naming other_msgs/Ignored
+        uint8 CONSTANT=1
+        string<=10 bounded_name
+        int32[3] fixed
+        geometry_msgs/Pose[<=5] poses   # bounded sequence
+        Local[] locals
+        geometry_msgs/msg/Twist twist
+        builtin_interfaces/Time[] stamps
+        """)
+    assert _dependencies(crafted, "pkg") == ["builtin_interfaces/Time", "geometry_msgs/Pose",
+                                             "geometry_msgs/Twist", "pkg/Local"]
+
+
+def test_directory_gets_a_timestamped_file(tmp_path):
+    with Recorder(tmp_path, {}) as recorder:
+        pass
+    assert recorder.path.parent == tmp_path
+    assert recorder.path.name.startswith("trajectory_server_") and recorder.path.suffix == ".mcap"
+    assert recorder.path.is_file() and recorder.error is None
+    assert default_path().parent == pathlib.Path("runs")
+    assert default_path().name.startswith("trajectory_server_")
+
+
+def chunk_indexes(data):
+    import io
+    return make_reader(io.BytesIO(data)).get_summary().chunk_indexes
+
+
+def test_cut_file_reads_to_its_last_complete_chunk(tmp_path):
+    path, written = record(tmp_path / "long.mcap", seconds=3.0)
+    data = path.read_bytes()
+    chunks = chunk_indexes(data)
+    middle = chunks[len(chunks) // 2]
+    size = middle.chunk_start_offset + middle.chunk_length // 2  # half of a chunk is left
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:size])
+    recording = read_recording(cut)
+    assert recording.truncated
+    end = chunks[len(chunks) // 2 - 1].message_end_time
+    expected = [(t, log) for t, _, log, _ in written if log <= end]
+    assert [(m.topic, m.log_time) for m in recording.messages] == expected
+    assert 0 < len(expected) < len(written)
+    assert recording.parameters["robot"] == "panda"
+    with pytest.raises(AnyReaderError):
+        with AnyReader([cut]) as reader:
+            list(reader.messages())
+    with AnyReader([path]) as reader:
+        assert sum(1 for _ in reader.messages()) == len(written)
+
+
+def test_an_idle_recorder_still_closes_its_chunk(tmp_path):
+    """One message, then nothing: the chunk is closed by the wall clock, so the message is in
+    the file while the recorder is still open."""
+    with Recorder(tmp_path / "idle.mcap", {}) as recorder:
+        recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
+        recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)
+        time.sleep(CHUNK_PERIOD + 0.3)
+        snapshot = tmp_path / "snapshot.mcap"
+        snapshot.write_bytes(recorder.path.read_bytes())
+    recording = read_recording(snapshot)
+    assert recording.truncated and len(recording.messages) == 1
+
+
+WRITER = textwrap.dedent("""\
+    import sys, time
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from trajectory_server.recording import Recorder
+    recorder = Recorder(sys.argv[1], {"rate_hz": 1000.0})
+    recorder.add_topic("/ts/joint_setpoints", JointState, QoSProfile(depth=10))
+    start = time.monotonic()
+    k = 0
+    while True:
+        now = time.time_ns()
+        msg = JointState(name=["j"], position=[k * 1e-3], velocity=[1.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 10**9)
+        recorder.write("/ts/joint_setpoints", msg, now, now)
+        if k == 0 or time.monotonic() - start > 2.5 and not sys.stdout.closed:
+            print(now, flush=True)
+            if k:
+                sys.stdout.close()
+        k += 1
+        time.sleep(0.001)
+    """)
+
+
+def test_kill_9_leaves_all_but_the_last_second_readable(tmp_path):
+    path = tmp_path / "killed.mcap"
+    child = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE,
+                             text=True)
+    try:
+        first_ns = int(child.stdout.readline())
+        ready_ns = int(child.stdout.readline())  # 2.5 s of writing
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    recording = read_recording(path)
+    assert recording.truncated
+    times = [m.log_time for m in recording.messages]
+    assert times[0] == first_ns
+    # chunks close every CHUNK_PERIOD of wall time; 0.5 s more for a stalled VM
+    assert times[-1] >= ready_ns - (CHUNK_PERIOD + 0.5) * 1e9
+    positions = [m.message.position[0] for m in recording.messages]
+    assert positions == pytest.approx(np.arange(len(positions)) * 1e-3)  # none missing
+    with pytest.raises(AnyReaderError):
+        with AnyReader([path]) as reader:
+            list(reader.messages())
+
+
+def test_write_error_goes_to_on_error(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    errors = []
+    recorder = Recorder(blocker / "runs" / "run.mcap", {}, on_error=errors.append)
+    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
+    for k in range(100):
+        recorder.write("/ts/joint_setpoints", setpoint(k), T0 + k, T0 + k)
+    recorder.close()
+    recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)  # after the error: dropped
+    assert len(errors) == 1 and isinstance(errors[0], OSError)
+    assert recorder.error is errors[0]
+
+
+def test_existing_file_is_not_overwritten(tmp_path):
+    existing = tmp_path / "run.mcap"
+    existing.write_bytes(b"an earlier run")
+    errors = []
+    Recorder(existing, {}, on_error=errors.append).close()
+    assert len(errors) == 1 and isinstance(errors[0], FileExistsError)
+    assert existing.read_bytes() == b"an earlier run"
+
+
+DISK_FULL = textwrap.dedent("""\
+    import resource, signal, sys
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from trajectory_server.recording import Recorder
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # writes past the limit fail with EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+    errors = []
+    recorder = Recorder(sys.argv[1], {}, on_error=errors.append)
+    recorder.add_topic("/ts/joint_setpoints", JointState, QoSProfile(depth=10))
+    for k in range(5000):  # 50 s of log time at 100 Hz: about 0.2 MB
+        msg = JointState(name=["a", "b"], position=[k * 1.0, 2.0], velocity=[k * 0.5, 0.0])
+        recorder.write("/ts/joint_setpoints", msg, k * 10_000_000, k * 10_000_000)
+    recorder.close()
+    print(len(errors), type(errors[0]).__name__ if errors else "", errors[0].errno if errors else 0)
+    """)
+
+
+def test_full_disk_goes_to_on_error_once(tmp_path):
+    path = tmp_path / "full.mcap"
+    result = subprocess.run([sys.executable, "-c", DISK_FULL, str(path)], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    count, kind, errno = result.stdout.split()
+    assert (count, kind) == ("1", "OSError") and int(errno) == 27  # EFBIG: file too large
+    recording = read_recording(path)  # what was written before the error stays readable
+    assert recording.truncated and recording.messages
+
+
+def test_not_mcap_raises_recording_error(tmp_path):
+    path = tmp_path / "text.mcap"
+    path.write_text("hello\n")
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        read_recording(path)
+    with pytest.raises(ValueError):
+        read_recording(path)
+
+
+def test_write_never_blocks_on_a_slow_disk(tmp_path, monkeypatch):
+    """write() only queues: with the writer thread slowed to 50 ms a message, 1000 writes
+    still take a few milliseconds (the writer is sped up again before close drains it)."""
+    import trajectory_server.recording as recording_module
+    serialize = recording_module.serialize
+
+    def slow_serialize(msg):
+        time.sleep(0.05)
+        return serialize(msg)
+
+    monkeypatch.setattr(recording_module, "serialize", slow_serialize)
+    recorder = Recorder(tmp_path / "slow.mcap", {})
+    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
+    messages = [setpoint(k) for k in range(1000)]
+    began = time.perf_counter()
+    for k, msg in enumerate(messages):
+        recorder.write("/ts/joint_setpoints", msg, T0 + k, T0 + k)
+    spent = time.perf_counter() - began
+    monkeypatch.setattr(recording_module, "serialize", serialize)
+    recorder.close()
+    assert spent < 0.5  # 1000 * 50 ms = 50 s if write() waited for the writer
+    assert len(read_recording(recorder.path).messages) == 1000

@@ -1,0 +1,619 @@
+"""`trajectory_server check RUN.mcap`: verify a recorded run offline, from the file alone.
+
+The limits come from the recording's `trajectory_server` metadata (max_velocity and
+max_acceleration per joint times velocity_scaling and acceleration_scaling, rate_hz,
+goal_position_tolerance); options override them. The checks, on the setpoints
+(`.../joint_setpoints`, sensor_msgs/JointState; time = header.stamp) and the goals (`.../status`,
+`.../planned_trajectory`):
+
+* stamps strictly increasing;
+* the rate: ticks on the grid first stamp + k/rate_hz, no missed ticks (gaps in k);
+* position continuity: no step above max_velocity * dt + POSITION_TOLERANCE (dt from the stamps,
+  so a gap allows a longer step);
+* velocity within max_velocity, as recorded and as position differences over dt;
+* acceleration within max_acceleration, as recorded-velocity differences and as second divided
+  differences of the positions (not inside linear goals, whose velocity jumps by design);
+* every accepted goal reached its last planned point within goal_position_tolerance at its end
+  time, or was preempted or canceled, as its final status says.
+
+A difference quotient is the mean of the derivative over its interval (a second divided
+difference: a positively weighted mean of the acceleration), so it cannot exceed a limit that
+the trajectory itself respects; only floating-point rounding of the recorded values
+(ROUNDING, far above what sampling a polynomial loses) and the planner's relative tolerance are
+allowed on top (RELATIVE_TOLERANCE). Radians, seconds; stamps are integer nanoseconds.
+Exit codes of `main`: 0 PASS, 1 a violation, 2 a file that cannot be checked.
+"""
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+from decimal import Decimal, InvalidOperation
+
+import numpy as np
+
+from .recording import RecordingError, read_recording
+
+CDR_HEADER = 4  # bytes of CDR encapsulation header before the body
+SETPOINTS, STATUS, PLANS = "/joint_setpoints", "/status", "/planned_trajectory"
+POSITION_TOLERANCE = 1e-9
+"""rad: how far a setpoint step may go beyond max_velocity * dt (position continuity)."""
+ROUNDING = 1e-10
+"""rad for positions, rad/s for velocities: the rounding error allowed on each recorded value
+in the difference quotients (a sampled polynomial is off by ~1e-15 rad)."""
+RELATIVE_TOLERANCE = 1e-9
+"""Relative margin on every limit (the planner holds them to 1e-12)."""
+GRID_TOLERANCE_NS = 1000
+"""ns: how far a stamp may be off the grid first stamp + k/rate_hz (the node rounds to 1 ns)."""
+END_TOLERANCE_NS = 1000
+"""ns, plus 1e-8 of the duration: the `duration` in a status has 9 significant digits, so the
+setpoint at a goal's end is the first one stamped at or after end - this."""
+STATUS_GRACE = 0.5
+"""Seconds: a goal that ends this long before the last setpoint must have its final status."""
+DEFAULT_GOAL_TOLERANCE = 1e-3
+"""rad: the node's default goal_position_tolerance, used if the recording has none."""
+FINAL_EVENTS = ("succeeded", "preempted", "canceled")
+
+
+class CheckError(ValueError):
+    """A recording that cannot be checked (no setpoints, no limits)."""
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    detail: str
+
+
+@dataclass
+class Goal:
+    goal_id: str
+    client_tag: str
+    interpolator: str
+    start: float          # seconds after the first setpoint stamp
+    duration: float       # seconds
+    outcome: str          # the final event, or "" if the recording has none
+    final_error: float    # rad, max over joints at the end (succeeded goals), else nan
+    verdict: str
+    passed: bool
+
+
+@dataclass
+class Report:
+    path: str
+    truncated: bool
+    topic: str
+    joints: list
+    setpoint_count: int
+    span: float                   # seconds from the first to the last setpoint stamp
+    limits: dict                  # max_velocity, max_acceleration (per joint), rate_hz, ...
+    rate: dict
+    peaks: dict                   # per-joint peaks of each estimate
+    goals: list = field(default_factory=list)
+    rejected: list = field(default_factory=list)
+    checks: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    @property
+    def passed(self):
+        return all(c.passed for c in self.checks)
+
+    def to_dict(self):
+        data = asdict(self)
+        data["passed"] = self.passed
+        data["verdict"] = "PASS" if self.passed else "FAIL"
+        data["tolerances"] = {"position_step_rad": POSITION_TOLERANCE, "rounding": ROUNDING,
+                              "relative": RELATIVE_TOLERANCE, "grid_ns": GRID_TOLERANCE_NS}
+        return _finite(data)
+
+    def format(self):
+        """The report as text: setpoints, rate, a table per joint, per goal, per check."""
+        lines = [f"recording: {self.path}"]
+        if self.truncated:
+            lines.append(f"TRUNCATED: the file ends before its footer (cut off, e.g. by "
+                         f"kill -9); checking what it holds up to its last complete chunk")
+        lines.append(f"setpoints: {self.setpoint_count} on {self.topic}, {len(self.joints)} "
+                     f"joints, {self.span:.3f} s")
+        lines += [f"note: {n}" for n in self.notes]
+        r = self.rate
+        lines.append(f"rate: {r['rate_hz']:g} Hz nominal, {r['mean_hz']:.3f} Hz mean; period "
+                     f"error p50 {r['period_error_p50'] * 1e6:.3f} us, p99 "
+                     f"{r['period_error_p99'] * 1e6:.3f} us, max "
+                     f"{r['period_error_max'] * 1e6:.3f} us; gaps > 2 periods: "
+                     f"{len(r['gaps'])}; missed ticks: {r['missed_ticks']}")
+        if r["latency_p50"] is not None:
+            lines.append(f"log time - stamp: p50 {r['latency_p50'] * 1e3:.3f} ms, p99 "
+                         f"{r['latency_p99'] * 1e3:.3f} ms, max {r['latency_max'] * 1e3:.3f} ms")
+        p, lim = self.peaks, self.limits
+        lines += ["", _table(
+            ["joint", "max_velocity", "peak |v|", "peak |dq/dt|", "max_acceleration",
+             "peak |dv/dt|", "peak |d2q/dt2|"],
+            [[name, _num(lim["max_velocity"][j]), _num(p["velocity"][j]),
+              _num(p["position_velocity"][j]), _num(lim["max_acceleration"][j]),
+              _num(p["velocity_acceleration"][j]), _num(p["position_acceleration"][j])]
+             for j, name in enumerate(self.joints)]) + "  (rad/s, rad/s^2)"]
+        if self.goals:
+            lines += ["", _table(
+                ["goal", "client_tag", "interpolator", "start [s]", "duration [s]", "outcome",
+                 "final error [rad]", "verdict"],
+                [[g.goal_id, g.client_tag, g.interpolator, f"{g.start:.3f}",
+                  f"{g.duration:.3f}", g.outcome or "-",
+                  "-" if math.isnan(g.final_error) else f"{g.final_error:.3g}", g.verdict]
+                 for g in self.goals])]
+        if self.rejected:
+            lines.append(f"rejected goals: {', '.join(self.rejected)}")
+        lines += ["", _table(["check", "result", "detail"],
+                             [[c.name, "ok" if c.passed else "FAIL", c.detail]
+                              for c in self.checks])]
+        lines += ["", "PASS" if self.passed else "FAIL"]
+        return "\n".join(lines)
+
+
+def _num(value):
+    return "inf" if value is None or math.isinf(value) else f"{value:.4f}"
+
+
+def _table(header, rows):
+    widths = [max(len(str(x)) for x in column) for column in zip(header, *rows)]
+    return "\n".join("  ".join(str(x).ljust(w) for x, w in zip(row, widths)).rstrip()
+                     for row in [header, *rows])
+
+
+def _finite(value):
+    """JSON-safe: inf and nan become None."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _stamp_ns(stamp):
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _seconds_ns(text):
+    """A decimal seconds string ('1700000000.123456789') as exact integer nanoseconds."""
+    try:
+        return int(Decimal(text) * 1_000_000_000)
+    except (InvalidOperation, TypeError, ValueError):
+        return None
+
+
+def _per_joint(value, joints, name):
+    """A scalar or per-joint list as a float array over `joints`."""
+    values = np.atleast_1d(np.asarray(value, dtype=float))
+    if values.size == 1:
+        return np.full(len(joints), float(values[0]))
+    if values.size != len(joints):
+        raise CheckError(f"{name} has {values.size} values for {len(joints)} joints "
+                         f"({', '.join(joints)})")
+    return values
+
+
+def _limits(parameters, overrides, joints, stamps_ns, notes):
+    """Effective limits: the recorded parameters (times the scalings), or the overrides as
+    given."""
+    def recorded(name, scale):
+        if name in overrides:
+            return _per_joint(overrides[name], joints, name)
+        value = parameters.get(name)
+        if value is None or (isinstance(value, list) and not value):
+            raise CheckError(f"the recording has no {name} (no trajectory_server metadata?); "
+                             f"give --{name.replace('_', '-')}")
+        values = _per_joint(value, joints, name)
+        recorded_joints = parameters.get("joint_names") or []
+        if sorted(recorded_joints) == sorted(joints) and len(recorded_joints) == len(values):
+            values = values[[recorded_joints.index(n) for n in joints]]
+        return values * float(parameters.get(scale, 1.0))
+
+    vmax = recorded("max_velocity", "velocity_scaling")
+    amax = recorded("max_acceleration", "acceleration_scaling")
+    tolerance = overrides.get("goal_position_tolerance",
+                              parameters.get("goal_position_tolerance"))
+    if tolerance is None:
+        tolerance = DEFAULT_GOAL_TOLERANCE
+        notes.append(f"no goal_position_tolerance recorded: using {tolerance} rad")
+    rate_hz = parameters.get("rate_hz")
+    if rate_hz is None:
+        steps = np.diff(stamps_ns)
+        rate_hz = 1e9 / float(np.median(steps[steps > 0])) if np.any(steps > 0) else 1.0
+        notes.append(f"no rate_hz recorded: using {rate_hz:.6g} Hz from the median stamp step")
+    overridden = [n for n in ("max_velocity", "max_acceleration", "goal_position_tolerance")
+                  if n in overrides]
+    if overridden:
+        notes.append(f"overridden: {', '.join(overridden)} (used as given)")
+    return vmax, amax, float(tolerance), float(rate_hz)
+
+
+def _setpoint_arrays(messages):
+    """Stamps (K,) ns, log times (K,) ns, positions (K, J), velocities (K, J) or None, and
+    the joint names. Decoded in one go from the CDR bytes when every setpoint has the layout of
+    the first (the node's always do), else message by message."""
+    first = messages[0].message
+    joints = list(first.name)
+    log_times = np.fromiter((m.log_time for m in messages), np.int64, len(messages))
+    arrays = _same_layout_arrays(messages, first)
+    if arrays is None:
+        arrays = _decoded_arrays(messages, joints)
+    return (arrays[0], log_times, *arrays[1:], joints)
+
+
+def _aligned(offset, size):
+    """The first offset at or after `offset` (bytes into the serialized message) aligned to
+    `size` in the CDR body, which starts after the encapsulation header."""
+    return CDR_HEADER + -(-(offset - CDR_HEADER) // size) * size
+
+
+def _same_layout_arrays(messages, first):
+    """(stamps, positions, velocities or None) straight from the CDR bytes of JointStates, or
+    None unless all are little-endian CDR of the first's size with its frame_id, names and
+    sequence lengths (the padding between fields is not compared: rclpy leaves it
+    uninitialised)."""
+    size, j = len(messages[0].data), len(first.name)
+    if messages[0].data[:2] != b"\x00\x01" or any(len(m.data) != size for m in messages):
+        return None
+    raw = np.frombuffer(b"".join(m.data for m in messages), np.uint8).reshape(-1, size)
+    spans, at = [], CDR_HEADER + 8  # after header.stamp
+    for text in [first.header.frame_id, None, *first.name]:  # None: the names' count
+        at = _aligned(at, 4)
+        end = at + 4 + (len(text.encode()) + 1 if text is not None else 0)
+        spans.append(np.arange(at, end))
+        at = end
+    fixed = np.concatenate(spans)
+    if not (raw[:, fixed] == raw[0, fixed]).all():
+        return None
+
+    def columns(start, count, dtype):
+        return np.ascontiguousarray(raw[:, start:start + count * np.dtype(dtype).itemsize]) \
+            .view(dtype)
+
+    arrays = []
+    for count in (j, len(first.velocity)):  # position, then velocity: count, then the doubles
+        at = _aligned(at, 4)
+        if (columns(at, 1, "<u4") != count).any():
+            return None
+        at = _aligned(at + 4, 8) if count else at + 4
+        arrays.append(columns(at, count, "<f8"))
+        at += 8 * count
+    stamps = columns(4, 1, "<i4")[:, 0].astype(np.int64) * 1_000_000_000 + \
+        columns(8, 1, "<u4")[:, 0]
+    return stamps, arrays[0], arrays[1] if len(first.velocity) == j else None
+
+
+def _decoded_arrays(messages, joints):
+    """(stamps, positions, velocities or None) from the decoded messages."""
+    stamps = np.empty(len(messages), dtype=np.int64)
+    positions = np.empty((len(messages), len(joints)))
+    velocities = np.empty((len(messages), len(joints)))
+    has_velocity = True
+    for i, recorded in enumerate(messages):
+        msg = recorded.message
+        if list(msg.name) != joints or len(msg.position) != len(joints):
+            raise CheckError(f"setpoint {i} (log time {recorded.log_time} ns) has joints "
+                             f"{list(msg.name)} and {len(msg.position)} positions; the first "
+                             f"had {joints}")
+        stamps[i] = _stamp_ns(msg.header.stamp)
+        positions[i] = msg.position
+        if len(msg.velocity) == len(joints):
+            velocities[i] = msg.velocity
+        else:
+            has_velocity = False
+    return stamps, positions, velocities if has_velocity else None
+
+
+def _worst(excess, stamps_ns, joints, origin_ns, what):
+    """'N samples; worst: joint at t = .. s, value vs limit' for a (K', J) excess array (value
+    minus allowed, > 0 is a violation) whose rows start at stamps_ns."""
+    bad = excess > 0
+    i, j = np.unravel_index(np.argmax(excess), excess.shape)
+    return (f"{int(bad.sum())} samples over; worst {joints[j]} at t = "
+            f"{(stamps_ns[i] - origin_ns) * 1e-9:.4f} s, {what(i, j)}")
+
+
+def check(path, overrides=None):
+    """Check one recording; a Report. Raises RecordingError or CheckError for a file that
+    cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
+    or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0)."""
+    overrides = dict(overrides or {})
+    recording = read_recording(path, topics=(SETPOINTS, STATUS, PLANS))
+    setpoints = recording.on(SETPOINTS)
+    if not setpoints:
+        where = " before its first complete chunk" if recording.truncated else ""
+        raise CheckError(f"{path}: no setpoints (a topic ending in {SETPOINTS}, "
+                         f"sensor_msgs/msg/JointState) in the recording{where}")
+    stamps, log_times, q, qd, joints = _setpoint_arrays(setpoints)
+    notes = []
+    vmax, amax, goal_tolerance, rate_hz = _limits(recording.parameters, overrides, joints,
+                                                  stamps, notes)
+    origin = int(stamps[0])
+    report = Report(str(path), recording.truncated, setpoints[0].topic, joints, len(stamps),
+                    (int(stamps[-1]) - origin) * 1e-9,
+                    {"max_velocity": vmax.tolist(), "max_acceleration": amax.tolist(),
+                     "goal_position_tolerance": goal_tolerance, "rate_hz": rate_hz},
+                    {}, {}, notes=notes)
+    increasing = np.diff(stamps) > 0
+    detail = ""
+    if not increasing.all():
+        first_bad = int(np.argmin(increasing)) + 1
+        detail = (f"{int((~increasing).sum())} out of order or repeated; the first is setpoint "
+                  f"{first_bad}, t = {(stamps[first_bad] - origin) * 1e-9:.4f} s")
+    report.checks.append(Check("setpoint stamps strictly increasing", not detail, detail))
+
+    report.rate = _rate(stamps, log_times, rate_hz, increasing, report,
+                        int(overrides.get("max_missed_ticks", 0)))
+    linear, goals = _check_goals(recording, stamps, q, joints, goal_tolerance, report)
+    _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report)
+    report.checks.append(goals)
+    return report
+
+
+def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
+    """Rate statistics; adds the grid and missed-tick checks (at most `allowed_missed`)."""
+    origin = int(stamps[0])
+    period_ns = 1e9 / rate_hz
+    index = np.rint((stamps - origin) / period_ns)
+    off_grid = np.abs((stamps - origin) - index * period_ns)
+    steps = np.diff(index)
+    dt_ns = np.diff(stamps)
+    consecutive = (steps == 1) & increasing
+    errors = np.abs(dt_ns[consecutive] - period_ns) * 1e-9
+    gap_rows = np.flatnonzero(increasing & (dt_ns > 2 * period_ns + GRID_TOLERANCE_NS))
+    missed = int(np.sum(np.maximum(steps[increasing] - 1, 0)))
+    latency = (log_times - stamps) * 1e-9
+    span = (int(stamps[-1]) - origin) * 1e-9
+    rate = {
+        "rate_hz": rate_hz,
+        "mean_hz": (len(stamps) - 1) / span if span > 0 else float("nan"),
+        "period_error_p50": float(np.percentile(errors, 50)) if errors.size else 0.0,
+        "period_error_p99": float(np.percentile(errors, 99)) if errors.size else 0.0,
+        "period_error_max": float(errors.max()) if errors.size else 0.0,
+        "off_grid_max": float(off_grid.max()) * 1e-9,
+        "gaps": [{"t": (int(stamps[i]) - origin) * 1e-9, "length": float(dt_ns[i]) * 1e-9,
+                  "missed_ticks": int(steps[i]) - 1} for i in gap_rows],
+        "missed_ticks": missed,
+        "latency_p50": float(np.percentile(latency, 50)),
+        "latency_p99": float(np.percentile(latency, 99)),
+        "latency_max": float(latency.max()),
+    }
+    bad_grid = off_grid > GRID_TOLERANCE_NS
+    worst = int(np.argmax(off_grid))
+    report.checks.append(Check(
+        "stamps on the grid first + k/rate_hz", not bad_grid.any(),
+        f"{int(bad_grid.sum())} off by more than {GRID_TOLERANCE_NS} ns; worst "
+        f"{off_grid[worst] * 1e-3:.1f} us at t = {(stamps[worst] - origin) * 1e-9:.4f} s"
+        if bad_grid.any() else f"max {off_grid[worst]:.0f} ns off"))
+    if missed:
+        longest = max(rate["gaps"], key=lambda g: g["length"], default=None)
+        detail = (f"{missed} missed ticks; gaps longer than 2 periods: {len(rate['gaps'])}"
+                  + (f", the longest {longest['length']:.4f} s at t = {longest['t']:.4f} s"
+                     if longest else ""))
+    else:
+        detail = ""
+    name = "no missed ticks" if allowed_missed == 0 else f"at most {allowed_missed} missed ticks"
+    report.checks.append(Check(name, missed <= allowed_missed, detail))
+    return rate
+
+
+def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
+    """Position continuity, velocity and acceleration checks; per-joint peaks."""
+    joints, origin = report.joints, int(stamps[0])
+    vlim = vmax * (1 + RELATIVE_TOLERANCE)
+    alim = amax * (1 + RELATIVE_TOLERANCE)
+    rows = np.flatnonzero(increasing)                   # pairs (i, i+1) with time between
+    dt = (stamps[rows + 1] - stamps[rows])[:, None] * 1e-9
+    step = np.abs(q[rows + 1] - q[rows])
+    start = stamps[rows]
+    nan = np.full(len(joints), np.nan)
+
+    excess = step - (vmax * dt + POSITION_TOLERANCE)
+    report.checks.append(_limit_check(
+        "position continuity", excess, start, joints, origin,
+        lambda i, j: f"step {step[i, j]:.6g} rad > max_velocity * dt + {POSITION_TOLERANCE:g} "
+                     f"= {vmax[j] * dt[i, 0] + POSITION_TOLERANCE:.6g} rad"))
+
+    peaks = {}
+    if qd is not None:
+        excess = np.abs(qd) - vlim
+        report.checks.append(_limit_check(
+            "velocity (recorded)", excess, stamps, joints, origin,
+            lambda i, j: f"{abs(qd[i, j]):.6g} rad/s > {vmax[j]:.6g}"))
+        peaks["velocity"] = np.abs(qd).max(axis=0)
+    speed = step / dt
+    excess = speed - (vlim + 2 * ROUNDING / dt)
+    report.checks.append(_limit_check(
+        "velocity (position differences)", excess, start, joints, origin,
+        lambda i, j: f"{speed[i, j]:.6g} rad/s > {vmax[j]:.6g}"))
+    peaks["position_velocity"] = speed.max(axis=0) if speed.size else nan
+
+    if qd is None:
+        report.notes.append("the setpoints carry no velocities: the recorded-velocity checks "
+                            "are skipped")
+        peaks["velocity"] = peaks["velocity_acceleration"] = nan
+    else:
+        keep = ~_inside(start, stamps[rows + 1], linear)
+        acceleration = np.abs(qd[rows + 1] - qd[rows]) / dt
+        excess = (acceleration - (alim + 2 * ROUNDING / dt))[keep]
+        report.checks.append(_limit_check(
+            "acceleration (velocity differences)", excess, start[keep], joints, origin,
+            lambda i, j: f"{acceleration[keep][i, j]:.6g} rad/s^2 > {amax[j]:.6g}"))
+        peaks["velocity_acceleration"] = (acceleration[keep].max(axis=0) if keep.any()
+                                          else nan)
+
+    # second divided differences over consecutive pairs (i-1, i), (i, i+1)
+    pairs = np.flatnonzero(np.diff(rows) == 1)
+    first, second = pairs, pairs + 1
+    slope = (q[rows + 1] - q[rows]) / dt
+    dt0, dt1 = dt[first], dt[second]
+    curvature = np.abs(2 * (slope[second] - slope[first]) / (dt0 + dt1))
+    keep = ~_inside(start[first], stamps[rows[second] + 1], linear)
+    excess = (curvature - (alim + 4 * ROUNDING / (dt0 * dt1)))[keep]
+    middle = stamps[rows[second]][keep]
+    report.checks.append(_limit_check(
+        "acceleration (position differences)", excess, middle, joints, origin,
+        lambda i, j: f"{curvature[keep][i, j]:.6g} rad/s^2 > {amax[j]:.6g}"))
+    peaks["position_acceleration"] = curvature[keep].max(axis=0) if keep.any() else nan
+    if linear:
+        report.notes.append(f"acceleration not checked inside {len(linear)} linear goal(s): "
+                            f"their velocity jumps at the knots by design")
+    report.peaks = {k: np.asarray(v, dtype=float).tolist() for k, v in peaks.items()}
+
+
+def _inside(begin_ns, end_ns, windows):
+    """(K,) True where [begin, end] overlaps one of the (start, end) ns windows."""
+    hit = np.zeros(len(begin_ns), dtype=bool)
+    for start, end in windows:
+        hit |= (end_ns >= start) & (begin_ns <= end)
+    return hit
+
+
+def _limit_check(name, excess, stamps, joints, origin, what):
+    if excess.size and excess.max() > 0:
+        return Check(name, False, _worst(excess, stamps, joints, origin, what))
+    return Check(name, True, "")
+
+
+def _status_values(msg):
+    return {kv.key: kv.value for kv in msg.values}
+
+
+def _check_goals(recording, stamps, q, joints, tolerance, report):
+    """Fill in the goal table; returns the (start, end) ns windows of linear goals and the
+    goals check."""
+    origin, last = int(stamps[0]), int(stamps[-1])
+    plans, statuses = [], []
+    for i, recorded in enumerate(recording.messages):
+        if recorded.topic.endswith(PLANS):
+            plans.append((i, recorded))
+        elif recorded.topic.endswith(STATUS):
+            statuses.append((i, recorded))
+    accepted, finals = [], {}
+    for i, recorded in statuses:
+        values = _status_values(recorded.message)
+        event, goal_id = values.get("event"), values.get("goal_id", "")
+        if event == "accepted":
+            accepted.append((i, values))
+        elif event in FINAL_EVENTS and goal_id:
+            finals.setdefault(goal_id, event)
+        elif event == "rejected":
+            report.rejected.append(f"{goal_id or '?'} ({values.get('reason', '')})")
+
+    windows, violations, counts = [], [], {}
+    for n, (index, values) in enumerate(accepted):
+        goal_id = values.get("goal_id", "")
+        start_ns = _seconds_ns(values.get("start"))
+        duration_ns = _seconds_ns(values.get("duration"))
+        plan = next((m.message for i, m in plans if i > index and start_ns is not None
+                     and abs(_stamp_ns(m.message.header.stamp) - start_ns) < 1_000_000), None)
+        if plan is not None:
+            start_ns = _stamp_ns(plan.header.stamp)
+        outcome = finals.get(goal_id, "")
+        goal = Goal(goal_id, values.get("client_tag", ""), values.get("interpolator", ""),
+                    float("nan"), float("nan"), outcome, float("nan"), "", True)
+        if start_ns is None or duration_ns is None:
+            goal.verdict, goal.passed = "accepted status without start or duration", False
+        else:
+            end_ns = start_ns + duration_ns
+            goal.start, goal.duration = (start_ns - origin) * 1e-9, duration_ns * 1e-9
+            if goal.interpolator == "linear":
+                following = [_seconds_ns(v.get("start")) for _, v in accepted[n + 1:]]
+                windows.append((start_ns, min([end_ns] + [s for s in following if s])))
+            _judge(goal, plan, end_ns, duration_ns, stamps, q, joints, tolerance, last)
+        counts[goal.verdict.split(":")[0]] = counts.get(goal.verdict.split(":")[0], 0) + 1
+        if not goal.passed:
+            violations.append(f"goal {goal_id}: {goal.verdict}")
+        report.goals.append(goal)
+    summary = ", ".join(f"{v} {k}" for k, v in counts.items())
+    return windows, Check(
+        "goals reached, preempted or canceled", not violations,
+        "; ".join(violations) if violations else
+        f"{len(accepted)} accepted" + (f": {summary}" if summary else ""))
+
+
+def _judge(goal, plan, end_ns, duration_ns, stamps, q, joints, tolerance, last):
+    """Set the verdict of one accepted goal."""
+    if goal.outcome in ("preempted", "canceled"):
+        goal.verdict = goal.outcome
+        return
+    if goal.outcome != "succeeded":
+        if end_ns + STATUS_GRACE * 1e9 < last:
+            goal.verdict, goal.passed = "no final status, though the recording goes on", False
+        else:
+            goal.verdict = "unfinished when the recording ends"
+        return
+    at = int(np.searchsorted(stamps, end_ns - END_TOLERANCE_NS - duration_ns * 1e-8))
+    if at >= len(stamps):
+        goal.verdict = "succeeded after the last setpoint in the recording"
+        return
+    if plan is None or not plan.points:
+        goal.verdict, goal.passed = "succeeded, but no planned trajectory was recorded", False
+        return
+    final = dict(zip(plan.joint_names, plan.points[-1].positions))
+    errors = [abs(q[at, j] - final[name]) for j, name in enumerate(joints) if name in final]
+    goal.final_error = max(errors, default=0.0)
+    if goal.final_error <= tolerance:
+        goal.verdict = "reached"
+    else:
+        j = int(np.argmax([abs(q[at, k] - final[n]) if n in final else -1
+                           for k, n in enumerate(joints)]))
+        goal.verdict = (f"not reached: {joints[j]} is {goal.final_error:.6g} rad from its final "
+                        f"position at t = {(stamps[at] - stamps[0]) * 1e-9:.4f} s (tolerance "
+                        f"{tolerance:g} rad)")
+        goal.passed = False
+
+
+def _values(text):
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}")
+
+
+def main(argv=None):
+    """`trajectory_server check RUN.mcap [--json] [--max-velocity ...] ...`; the exit code."""
+    parser = argparse.ArgumentParser(
+        prog="trajectory_server check",
+        description="Verify a recorded run from the file alone: setpoint stamps, rate, position "
+                    "continuity, velocity and acceleration limits, goals. Exit 0 PASS, 1 FAIL, "
+                    "2 if the file cannot be read.")
+    parser.add_argument("recording", help="the .mcap file")
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--max-velocity", type=_values, metavar="V[,V...]",
+                        help="rad/s, one value or one per joint, instead of the recorded "
+                             "max_velocity * velocity_scaling")
+    parser.add_argument("--max-acceleration", type=_values, metavar="A[,A...]",
+                        help="rad/s^2, one value or one per joint, instead of the recorded "
+                             "max_acceleration * acceleration_scaling")
+    parser.add_argument("--position-tolerance", type=float, metavar="RAD",
+                        help="rad, how close a succeeded goal must end to its final positions "
+                             "(default: the recorded goal_position_tolerance)")
+    parser.add_argument("--max-missed-ticks", type=int, default=0, metavar="N",
+                        help="ticks the stream may have missed (machine stalls) and still pass "
+                             "(default 0)")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    overrides = {name: value for name, value in (
+        ("max_velocity", args.max_velocity), ("max_acceleration", args.max_acceleration),
+        ("goal_position_tolerance", args.position_tolerance),
+        ("max_missed_ticks", args.max_missed_ticks)) if value is not None}
+    try:
+        report = check(args.recording, overrides)
+    except (RecordingError, CheckError) as error:
+        print(f"trajectory_server check: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"trajectory_server check: cannot read {args.recording}: "
+              f"{error.strerror or error}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print(report.format())
+    return 0 if report.passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,521 @@
+"""Record ROS messages to MCAP files that rosbag2 (`ros2 bag play/info`), Foxglove and the
+`rosbags` library open, and read them back, also when the file was cut off by kill -9.
+
+The file is what rosbag2's MCAP storage writes: profile ``ros2``; one schema per message type,
+named ``pkg/msg/Type``, encoding ``ros2msg``, holding the full .msg text with its dependencies;
+channels with message encoding ``cdr`` and the ``offered_qos_profiles`` metadata (YAML, every key
+as rosbag2 Jazzy writes it); zstd-compressed chunks, a summary with statistics and chunk indexes.
+On top of that, one metadata record named ``trajectory_server`` holds the node's parameters
+(name -> YAML text), so a recording can be checked without anything else.
+
+Messages are serialized with rclpy and trimmed to their exact CDR size: rclpy appends padding
+after a trailing empty float64 sequence (JointState with ``effort=[]``), which rosbags rejects.
+
+Writing happens in a background thread fed by a queue, so `Recorder.write` never blocks the
+caller. A chunk is closed at most CHUNK_PERIOD after its first message, by the wall clock or by
+log time, so after a kill -9 everything but the last fraction of a second stays readable by a
+streaming reader such as `read_recording` (indexed readers need the summary of a closed file).
+Times are integer nanoseconds.
+"""
+
+import datetime
+import importlib
+import io
+import math
+import os
+import pathlib
+import queue
+import re
+import struct
+import sys
+import threading
+import time
+import zlib
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import lz4.frame
+import yaml
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Header, Metadata, Schema
+from mcap.writer import CompressionType, Writer
+from rclpy.serialization import deserialize_message, serialize_message
+from rosidl_parser import definition
+
+from . import __version__
+
+METADATA_NAME = "trajectory_server"
+"""Name of the MCAP metadata record that holds the parameters."""
+CHUNK_PERIOD = 0.5
+"""Seconds: the longest a chunk stays open, by the wall clock and by log time."""
+CHUNK_SIZE = 768 * 1024
+"""Bytes (uncompressed): a chunk is also closed when it grows past this (rosbag2's default)."""
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+DEFINITION_SEPARATOR = "=" * 80
+PRIMITIVE_TYPES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
+                   "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"}
+_CDR_SIZES = {"boolean": 1, "octet": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2,
+              "uint16": 2, "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8,
+              "double": 8}
+_CDR_HEADER = 4  # the encapsulation header before the CDR body, bytes
+_DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE
+_CLOSE = object()
+
+
+class RecordingError(ValueError):
+    """A file that cannot be read as a recording, or a message type that cannot be recorded."""
+
+
+# --- message definitions -----------------------------------------------------------------------
+
+def type_name(msg_type):
+    """The ROS type name of a generated message class: 'sensor_msgs/msg/JointState'."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def _msg_file(package, name):
+    """The .msg file of package/name: from the ament index when it knows the package, else
+    under sys.prefix/share (the pip wheels)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = pathlib.Path(get_package_share_directory(package))
+    except (ImportError, LookupError, OSError, ValueError):  # not installed, not indexed
+        share = pathlib.Path(sys.prefix) / "share" / package
+    path = share / "msg" / f"{name}.msg"
+    if not path.is_file():
+        path = pathlib.Path(sys.prefix) / "share" / package / "msg" / f"{name}.msg"
+    if not path.is_file():
+        raise RecordingError(f"no message definition for {package}/msg/{name} (looked for "
+                             f"{path})")
+    return path.read_text()
+
+
+def _dependencies(text, package):
+    """The non-primitive field types of a .msg text as sorted 'pkg/Type' names (nested arrays,
+    bounded sequences and bounded strings included; constants are primitive)."""
+    found = set()
+    for line in text.splitlines():
+        words = line.split("#", 1)[0].split()
+        if len(words) < 2:
+            continue
+        base = re.match(r"[A-Za-z0-9_/]*", words[0]).group()
+        if not base or base in PRIMITIVE_TYPES:
+            continue
+        parts = base.split("/")
+        found.add(f"{package}/{base}" if len(parts) == 1 else f"{parts[0]}/{parts[-1]}")
+    return sorted(found)
+
+
+def message_definition(msg_type):
+    """The full ros2msg text of a message class, as rosbag2 stores it: the type's .msg text,
+    then each dependency (depth first, each once) after a line of 80 '=' and 'MSG: pkg/Type'."""
+    package, _, name = type_name(msg_type).split("/")
+    seen = set()
+
+    def expand(package, name):
+        text = _msg_file(package, name)
+        for dependency in _dependencies(text, package):
+            if dependency not in seen:
+                seen.add(dependency)
+                text += f"\n{DEFINITION_SEPARATOR}\nMSG: {dependency}\n"
+                text += expand(*dependency.split("/"))
+        return text
+
+    return expand(package, name)
+
+
+# --- CDR ---------------------------------------------------------------------------------------
+
+def _align(offset, size):
+    return (offset + size - 1) // size * size
+
+
+def _cdr_end(msg, offset):
+    """The offset (bytes into the CDR body) where the serialized `msg` starting at `offset`
+    ends: ROS 2 CDR (XCDR1) with each primitive aligned to its size, strings and sequences
+    prefixed by a 4-byte length, and no alignment for the items of an empty sequence."""
+    for name, slot in zip(msg.get_fields_and_field_types(), type(msg).SLOT_TYPES):
+        offset = _field_end(getattr(msg, name), slot, offset)
+    return offset
+
+
+def _field_end(value, slot, offset):
+    if isinstance(slot, definition.BasicType):
+        size = _CDR_SIZES[slot.typename]
+        return _align(offset, size) + size
+    if isinstance(slot, definition.AbstractWString):
+        raise RecordingError("wstring fields are not supported")
+    if isinstance(slot, definition.AbstractString):
+        return _align(offset, 4) + 4 + len(value.encode()) + 1
+    if isinstance(slot, definition.NamespacedType):
+        return _cdr_end(value, offset)
+    if isinstance(slot, definition.AbstractSequence):
+        offset = _align(offset, 4) + 4
+    item = slot.value_type
+    if isinstance(item, definition.BasicType):
+        if len(value):
+            size = _CDR_SIZES[item.typename]
+            offset = _align(offset, size) + size * len(value)
+        return offset
+    for element in value:
+        offset = _field_end(element, item, offset)
+    return offset
+
+
+def serialize(msg):
+    """CDR bytes of a message, exactly as long as its CDR encoding (rclpy's padding cut off)."""
+    data = serialize_message(msg)
+    size = _CDR_HEADER + _cdr_end(msg, 0)
+    if size > len(data):
+        raise RecordingError(f"{type_name(type(msg))}: computed CDR size {size} exceeds rclpy's "
+                             f"{len(data)} bytes")
+    return data[:size]
+
+
+# --- QoS and parameters ------------------------------------------------------------------------
+
+def _duration(value):
+    """A QoS duration as rosbag2 writes it; rmw's default (0) is reported as infinite."""
+    ns = value.nanoseconds
+    return dict(_DURATION_INFINITE) if ns == 0 else {"sec": ns // 10**9, "nsec": ns % 10**9}
+
+
+def qos_yaml(qos):
+    """`offered_qos_profiles` for one rclpy QoSProfile: a YAML list with one complete entry,
+    policies by name, as rosbag2 (Jazzy, metadata version 9) writes them."""
+    entry = {"history": qos.history.name.lower(), "depth": int(qos.depth),
+             "reliability": qos.reliability.name.lower(),
+             "durability": qos.durability.name.lower(),
+             "deadline": _duration(qos.deadline), "lifespan": _duration(qos.lifespan),
+             "liveliness": qos.liveliness.name.lower(),
+             "liveliness_lease_duration": _duration(qos.liveliness_lease_duration),
+             "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions)}
+    return yaml.safe_dump([entry], sort_keys=False, default_flow_style=False)
+
+
+def parameter_yaml(value):
+    """A parameter value as one line of YAML: [2.175, 2.175], 100.0, quintic, true, null."""
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        value = value.tolist()
+    if isinstance(value, tuple):
+        value = list(value)
+    text = yaml.safe_dump(value, default_flow_style=True, width=math.inf)
+    return text.removesuffix("\n...\n").strip()
+
+
+# --- writing -----------------------------------------------------------------------------------
+
+def _timestamp_name():
+    now = datetime.datetime.now(datetime.timezone.utc)
+    return f"trajectory_server_{now:%Y%m%dT%H%M%S}.{now.microsecond // 1000:03d}Z.mcap"
+
+
+def default_path():
+    """runs/trajectory_server_<UTC timestamp>.mcap, relative to the working directory."""
+    return pathlib.Path("runs") / _timestamp_name()
+
+
+class Recorder:
+    """Writes messages to an MCAP file from a background thread.
+
+    `path`: the file to write (it must not exist yet: a recording is never overwritten), or an
+    existing directory (or a path ending in '/') to create trajectory_server_<UTC timestamp>.mcap
+    in; missing parent directories are created. `parameters`: name -> Python value, stored as the
+    `trajectory_server` metadata record. `on_error(exc)` is called once, from the writer thread,
+    if opening or writing the file fails (not writable, disk full); recording then stops and
+    later writes are dropped. Nothing raises into the caller for such errors.
+    """
+
+    def __init__(self, path, parameters, on_error=None):
+        path = pathlib.Path(path)
+        if path.is_dir() or str(path).endswith(("/", "\\")):
+            path = path / _timestamp_name()
+        self.path = path
+        self.error = None  # the exception that stopped the recording, if any
+        self._metadata = {name: parameter_yaml(value) for name, value in parameters.items()}
+        self._on_error = on_error
+        self._topics = set()
+        self._queue = queue.SimpleQueue()
+        self._accepting = True
+        self._thread = threading.Thread(target=self._run, name="trajectory_server-recorder",
+                                        daemon=True)
+        self._thread.start()
+
+    def add_topic(self, topic, msg_type, qos):
+        """Register a channel for `topic` with messages of class `msg_type` (e.g.
+        sensor_msgs.msg.JointState) offered with the rclpy QoSProfile `qos`. Raises
+        RecordingError if the type's .msg definition cannot be found, ValueError if the topic
+        was added before."""
+        if topic in self._topics:
+            raise ValueError(f"topic {topic!r} was already added to the recorder")
+        definition_text = message_definition(msg_type)
+        self._topics.add(topic)
+        self._queue.put(_Topic(topic, type_name(msg_type), definition_text, qos_yaml(qos)))
+
+    def write(self, topic, msg, log_time_ns, publish_time_ns):
+        """Queue `msg` (not to be modified afterwards) on a registered topic; never blocks.
+        Times: integer nanoseconds."""
+        if not self._accepting:
+            return
+        if topic not in self._topics:
+            raise KeyError(f"topic {topic!r} was not added to the recorder")
+        self._queue.put((topic, msg, int(log_time_ns), int(publish_time_ns)))
+
+    def close(self):
+        """Write what is queued, then the summary and footer, and close the file."""
+        if self._accepting:
+            self._accepting = False
+            self._queue.put(_CLOSE)
+        self._thread.join()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+    def _run(self):
+        stream = None
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            stream = open(self.path, "xb")
+            writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+            writer.start(profile="ros2", library=f"trajectory_server/{__version__}")
+            writer.add_metadata(METADATA_NAME, self._metadata)
+            writer.flush()
+            self._write_loop(writer)
+            writer.finish()
+            stream.close()
+        except Exception as exc:  # any failure stops the recording, never the caller
+            self._accepting = False
+            self.error = exc
+            if stream is not None:
+                try:
+                    stream.close()
+                except OSError:
+                    pass
+            if self._on_error is not None:
+                self._on_error(exc)
+
+    def _write_loop(self, writer):
+        channels = {}  # topic -> channel id
+        schemas = {}   # type name -> schema id
+        opened = None  # (monotonic seconds, log time ns) of the open chunk's first message
+        while True:
+            timeout = None if opened is None else max(
+                0.0, opened[0] + CHUNK_PERIOD - time.monotonic())
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            if item is _CLOSE:
+                return
+            log_time = None
+            if isinstance(item, _Topic):
+                if item.type not in schemas:
+                    schemas[item.type] = writer.register_schema(item.type, "ros2msg",
+                                                                item.definition.encode())
+                channels[item.topic] = writer.register_channel(
+                    item.topic, "cdr", schemas[item.type], {"offered_qos_profiles": item.qos})
+            elif item is not None:
+                topic, msg, log_time, publish_time = item
+                writer.add_message(channels[topic], log_time, serialize(msg), publish_time)
+                if opened is None:
+                    opened = (time.monotonic(), log_time)
+            if opened is not None and (
+                    time.monotonic() - opened[0] >= CHUNK_PERIOD
+                    or (log_time is not None and log_time - opened[1] >= CHUNK_PERIOD * 1e9)):
+                writer.flush()
+                opened = None
+
+
+class _Topic(NamedTuple):
+    """A channel to register, as queued for the writer thread."""
+    topic: str
+    type: str
+    definition: str
+    qos: str
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+class RecordedMessage:
+    """One message as recorded: `topic`, `type` ('pkg/msg/Type'), `log_time` and
+    `publish_time` (ns), `data` (CDR bytes) and `message`, decoded into the generated class on
+    first use (RecordingError if it does not decode)."""
+
+    __slots__ = ("topic", "type", "log_time", "publish_time", "data", "_class", "_message")
+
+    def __init__(self, topic, type, log_time, publish_time, data, message_class):
+        self.topic, self.type = topic, type
+        self.log_time, self.publish_time = log_time, publish_time
+        self.data, self._class, self._message = data, message_class, None
+
+    @property
+    def message(self):
+        if self._message is None:
+            try:
+                self._message = deserialize_message(self.data, self._class)
+            except Exception as exc:  # rclpy raises its own error types for bad CDR
+                raise RecordingError(f"the message on {self.topic} at log time {self.log_time} "
+                                     f"ns does not decode as {self.type}: {exc}") from None
+        return self._message
+
+
+@dataclass
+class Recording:
+    path: pathlib.Path
+    parameters: dict                 # the trajectory_server metadata as Python values
+    topics: dict                     # topic -> 'pkg/msg/Type', every channel in the file
+    messages: list                   # RecordedMessage, in file order
+    truncated: bool                  # the file ends before its footer (cut off, e.g. kill -9)
+    profile: str = ""
+    undecoded: dict = field(default_factory=dict)  # topic -> type of channels not decoded
+
+    def on(self, suffix):
+        """The messages whose topic ends with `suffix` (e.g. '/joint_setpoints')."""
+        return [m for m in self.messages if m.topic.endswith(suffix)]
+
+
+def message_class(name):
+    """The generated class for 'pkg/msg/Type', or None if it is not installed."""
+    parts = name.split("/")
+    if len(parts) != 3 or parts[1] != "msg":
+        return None
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError):
+        return None
+
+
+_RECORD_HEAD = struct.Struct("<BQ")       # opcode, body length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")    # channel id, sequence, log time, publish time
+
+
+def _records(file, size):
+    """(opcode, body) of each complete record after the magic, up to and including the footer;
+    stops early at a record that the file cuts short."""
+    while True:
+        head = file.read(_RECORD_HEAD.size)
+        if len(head) < _RECORD_HEAD.size:
+            return
+        opcode, length = _RECORD_HEAD.unpack(head)
+        if length > size - file.tell():
+            return
+        yield opcode, file.read(length)
+        if opcode == Opcode.FOOTER:
+            return
+
+
+def _decompress(chunk):
+    if chunk.compression == "zstd":
+        data = zstandard.ZstdDecompressor().decompress(chunk.data,
+                                                       max_output_size=chunk.uncompressed_size)
+    elif chunk.compression == "lz4":
+        data = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise RecordingError(f"unsupported chunk compression {chunk.compression!r}")
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise RecordingError("chunk CRC mismatch")
+    return data
+
+
+_READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
+            Opcode.METADATA: Metadata.read}
+
+
+class _Reader:
+    """Adds the contents of MCAP records to a Recording; `topics`: suffixes to keep (None:
+    all)."""
+
+    def __init__(self, recording, topics):
+        self.recording = recording
+        self.topics = None if topics is None else tuple(topics)
+        self.schemas = {}   # id -> Schema
+        self.channels = {}  # id -> (topic, type name, class), or None for a channel left out
+
+    def record(self, opcode, body):
+        if opcode == Opcode.CHUNK:
+            self.chunk(_decompress(Chunk.read(ReadDataStream(io.BytesIO(body)))))
+        elif opcode == Opcode.MESSAGE:
+            self.message(body, 0, len(body))
+        elif opcode in _READERS:
+            self.collect(_READERS[opcode](ReadDataStream(io.BytesIO(body))))
+
+    def chunk(self, data):
+        """The records of a decompressed chunk (messages parsed in place, for speed)."""
+        position, end = 0, len(data)
+        while position < end:
+            opcode, length = _RECORD_HEAD.unpack_from(data, position)
+            position += _RECORD_HEAD.size
+            if opcode == Opcode.MESSAGE:
+                self.message(data, position, position + length)
+            else:
+                self.record(opcode, data[position:position + length])
+            position += length
+
+    def message(self, data, start, end):
+        channel_id, _, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
+        if channel_id not in self.channels:
+            raise RecordingError(f"a message on channel {channel_id}, which no channel record "
+                                 f"defines")
+        channel = self.channels[channel_id]
+        if channel is not None:
+            self.recording.messages.append(RecordedMessage(
+                channel[0], channel[1], log_time, publish_time,
+                data[start + _MESSAGE_HEAD.size:end], channel[2]))
+
+    def collect(self, record):
+        """Add a header, schema, channel or metadata record."""
+        recording = self.recording
+        if isinstance(record, Header):
+            recording.profile = record.profile
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            schema = self.schemas.get(record.schema_id)
+            name = schema.name if schema else ""
+            recording.topics[record.topic] = name
+            cls = message_class(name) if record.message_encoding == "cdr" else None
+            if cls is None:
+                recording.undecoded[record.topic] = name
+            wanted = self.topics is None or record.topic.endswith(self.topics)
+            self.channels[record.id] = (record.topic, name, cls) if cls and wanted else None
+        elif isinstance(record, Metadata) and record.name == METADATA_NAME:
+            recording.parameters = {key: yaml.safe_load(text)
+                                    for key, text in record.metadata.items()}
+
+
+def read_recording(path, topics=None):
+    """Read a recording front to back (no index needed), up to its last complete record.
+
+    `topics`: topic suffixes to keep messages of (None: all). Each RecordedMessage decodes into
+    its generated message class on first use of `.message`; channels whose type is not
+    installed, or not CDR, are listed in `undecoded` and their messages left out. `truncated` is
+    set when the file ends before its footer (as after kill -9: everything up to the last
+    complete chunk is read). Raises RecordingError for a file that is not MCAP, or a record
+    that is complete but does not parse (a damaged file).
+    """
+    path = pathlib.Path(path)
+    with open(path, "rb") as file:
+        size = os.fstat(file.fileno()).st_size
+        if file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise RecordingError(f"{path}: not an MCAP file (it does not start with the MCAP "
+                                 f"magic bytes)")
+        recording = Recording(path, {}, {}, [], truncated=True)
+        reader = _Reader(recording, topics)
+        footer = False
+        for opcode, body in _records(file, size):
+            try:
+                reader.record(opcode, body)
+            except Exception as exc:  # mcap, zstd, lz4 and struct each raise their own types
+                offset = file.tell() - len(body) - _RECORD_HEAD.size
+                raise RecordingError(f"{path}: damaged record (opcode {opcode:#04x}) at byte "
+                                     f"{offset}: {exc}") from None
+            footer = opcode == Opcode.FOOTER
+        recording.truncated = not (footer and file.read(len(MCAP_MAGIC)) == MCAP_MAGIC)
+    return recording
