@@ -33,6 +33,13 @@ def main(argv=None):
                                       "timing comes from the limits")
     send.add_argument("--yaml", help="the whole goal as ros2 topic pub takes it: "
                                      "\"{joint_names: [...], points: [...]}\"")
+    send.add_argument("--pose", metavar="x,y,z,qx,qy,qz,qw",
+                      help="a Cartesian goal instead: the tip frame to this pose (metres, unit "
+                           "quaternion) on a straight line")
+    send.add_argument("--frame", default="",
+                      help="with --pose: the frame the pose is in (default: the model's root)")
+    send.add_argument("--time", type=float, default=0.0,
+                      help="with --pose: seconds to reach it (default: from the limits)")
     send.add_argument("--server", default="/trajectory_server",
                       help="the node's fully qualified name (default /trajectory_server)")
     send.add_argument("--timeout", type=float, default=120.0,
@@ -139,6 +146,8 @@ def _goal_from_arguments(parser, args):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from .messages import message_from_yaml
+    if args.pose is not None:
+        return _pose_goal(parser, args)
     if args.yaml is not None:
         if args.joints or args.positions or args.times:
             parser.error("send: give either --yaml or --joints/--positions/--times")
@@ -160,6 +169,26 @@ def _goal_from_arguments(parser, args):
         ns = round(t * 1e9)
         goal.points.append(JointTrajectoryPoint(positions=positions, time_from_start=Duration(
             sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+    return goal
+
+
+def _pose_goal(parser, args):
+    from builtin_interfaces.msg import Duration
+    from geometry_msgs.msg import Quaternion, Transform, Vector3
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+    if args.joints or args.positions or args.times or args.yaml:
+        parser.error("send: --pose goes without --joints/--positions/--times/--yaml")
+    try:
+        x, y, z, qx, qy, qz, qw = (float(v) for v in args.pose.split(","))
+    except ValueError:
+        parser.error(f"send --pose: expected 7 numbers x,y,z,qx,qy,qz,qw, got {args.pose!r}")
+    ns = round(args.time * 1e9)
+    goal = MultiDOFJointTrajectory()
+    goal.header.frame_id = args.frame
+    goal.points = [MultiDOFJointTrajectoryPoint(
+        transforms=[Transform(translation=Vector3(x=x, y=y, z=z),
+                              rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))],
+        time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))]
     return goal
 
 

@@ -7,7 +7,7 @@ import uuid
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
 FINAL_EVENTS = ("succeeded", "rejected", "preempted", "canceled", "aborted")
 
@@ -29,6 +29,8 @@ class GoalClient:
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._goals = node.create_publisher(JointTrajectory, f"{self.server}/joint_trajectory",
                                             qos)
+        self._lines = node.create_publisher(MultiDOFJointTrajectory,
+                                            f"{self.server}/cartesian_trajectory", qos)
         self.statuses = []
         node.create_subscription(DiagnosticStatus, f"{self.server}/status",
                                  lambda msg: self.statuses.append(status_values(msg)), qos)
@@ -46,11 +48,18 @@ class GoalClient:
                                self.node.count_publishers(f"{self.server}/status") > 0, timeout)
 
     def publish(self, goal):
-        """Publish a goal tagged with a unique client_tag (header.frame_id); return the tag."""
-        tag = goal.header.frame_id or f"{self.node.get_name()}-{uuid.uuid4().hex[:12]}"
-        goal.header.frame_id = tag
-        self._goals.publish(goal)
-        return tag
+        """Publish a goal tagged with a unique client_tag; return the tag. Joint goals carry it
+        as header.frame_id; Cartesian goals (MultiDOFJointTrajectory), whose header.frame_id
+        names the frame of their poses, as a '#' suffix to it."""
+        unique = f"{self.node.get_name()}-{uuid.uuid4().hex[:12]}"
+        if isinstance(goal, MultiDOFJointTrajectory):
+            if "#" not in goal.header.frame_id:
+                goal.header.frame_id = f"{goal.header.frame_id}#{unique}"
+            self._lines.publish(goal)
+        else:
+            goal.header.frame_id = goal.header.frame_id or unique
+            self._goals.publish(goal)
+        return goal.header.frame_id
 
     def events(self, tag):
         return [s for s in self.statuses if s.get("client_tag") == tag]

@@ -269,3 +269,25 @@ def _check_position_limits(motion, start, limits, names, sample_period):
                                                  f"{names[part.joints[k]]} at t = "
                                                  f"{t[i] - start:.3f} s ({q[i, k]:.6g} rad, "
                                                  f"limits {low[k]:.6g}..{high[k]:.6g} rad)")
+
+
+def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame, base_frame,
+                          limits, settings, sample_period):
+    """The Motion that carries out a Cartesian goal from time `start` (seconds): a straight line
+    cannot start from a moving arm without a velocity jump, so if the state of `motion` at
+    `start` moves, every joint first brakes to rest at max_acceleration, and the line starts
+    where they stopped. joint_index: the node's joints as indices into robot.joint_names;
+    poses: (xyz m, quaternion xyzw) in base_frame. Raises GoalRejected."""
+    from .cartesian import plan_cartesian_goal
+
+    q0, v0, _ = motion.sample(start)
+    joints = np.arange(len(q0))
+    parts, line_start, q_line = [], start, q0
+    if np.any(v0 != 0):
+        brake = stop(q0, v0, limits.acceleration)
+        parts.append(Part(start, joints, brake))
+        line_start, q_line = start + brake.duration, brake.knot_positions[-1]
+    line = plan_cartesian_goal(robot, joint_index, q_line, poses, times, frame, base_frame,
+                               limits, settings, sample_period)
+    parts.append(Part(line_start, joints, line))
+    return Motion(q0, tuple(parts))

@@ -28,11 +28,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from geometry_msgs.msg import PoseStamped
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from .interpolation import METHODS
+from .cartesian import CartesianSettings
 from .motion import (GoalRejected, JointGoal, Limits, Motion, Settings, brake_motion,
-                     plan_joint_goal)
+                     plan_cartesian_motion, plan_joint_goal)
 from .robot import load_robot
 from .stream import TickLoop
 
@@ -67,12 +69,28 @@ PARAMETERS = {
     "goal_position_tolerance": (1e-3, "rad: how far a first point at time 0 may be from the "
                                       "current setpoint"),
     "max_points": (10_000, "most points a goal may have"),
+    "tip_frame": ("", "end-effector frame of Cartesian goals (default: the robot's, e.g. "
+                      "panda_hand_tcp, tool0 for UR)"),
+    "max_linear_velocity": (0.25, "m/s, Cartesian goals"),
+    "max_linear_acceleration": (1.0, "m/s^2, Cartesian goals"),
+    "max_angular_velocity": (1.0, "rad/s, Cartesian goals"),
+    "max_angular_acceleration": (4.0, "rad/s^2, Cartesian goals"),
+    "ik_position_tolerance": (1e-4, "m: IK must reach every sample this closely"),
+    "ik_orientation_tolerance": (1e-3, "rad: IK must reach every sample this closely"),
+    "singularity_threshold": (0.01, "smallest singular value of the 6xn tip Jacobian allowed "
+                                    "along a Cartesian path"),
+    "max_joint_step": (0.1, "rad per sample: a larger joint change between Cartesian samples "
+                            "is a jump (rejected)"),
     "record": (False, "record every topic of the node to MCAP; fixed at start-up"),
     "record_path": ("", "MCAP file or folder (default runs/trajectory_server_<UTC time>.mcap); "
                         "fixed at start-up"),
 }
 FIXED = ("robot", "joint_names", "rate_hz", "initial_positions", "record", "record_path")
-NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling", "goal_position_tolerance")
+CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
+                     "max_angular_acceleration", "ik_position_tolerance",
+                     "ik_orientation_tolerance", "singularity_threshold", "max_joint_step")
+NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling",
+           "goal_position_tolerance") + CARTESIAN_NUMBERS
 NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initial_positions")
 
 
@@ -127,11 +145,18 @@ class TrajectoryServer(Node):
         self._planned = self.create_publisher(JointTrajectory, "~/planned_trajectory", latched)
         goals = self.create_subscription(JointTrajectory, "~/joint_trajectory",
                                          self._on_joint_goal, reliable)
+        lines = self.create_subscription(MultiDOFJointTrajectory, "~/cartesian_trajectory",
+                                         self._on_cartesian_goal, reliable)
+        poses = self.create_subscription(PoseStamped, "~/pose_goal", self._on_pose_goal,
+                                         reliable)
         self._goal_topic = goals.topic_name
+        self._cartesian_topics = {MultiDOFJointTrajectory: lines.topic_name,
+                                  PoseStamped: poses.topic_name}
+        self._robot_index = np.array(index)
         self._recording_state = "off"
         self._recorder = self._start_recording(
             [(self._setpoints, reliable), (self._status, reliable), (self._planned, latched),
-             (goals, reliable)], initial)
+             (goals, reliable), (lines, reliable), (poses, reliable)], initial)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
         self._motion = Motion(np.array(initial, dtype=float))
@@ -222,8 +247,10 @@ class TrajectoryServer(Node):
                 return f"{value} is not in (0, 1]"
             if name == "rate_hz" and not 0 < value <= 10_000:
                 return f"{value} Hz is not in (0, 10000]"
-            if name == "goal_position_tolerance" and value < 0:
+            if name in ("goal_position_tolerance", "singularity_threshold") and value < 0:
                 return f"{value} is negative"
+            if name in CARTESIAN_NUMBERS and name != "singularity_threshold" and value <= 0:
+                return f"{value} must be positive"
         elif name in NUMBER_LISTS:
             if value is None or len(value) == 0:
                 return "needs one value per joint" if name in ("max_velocity",
@@ -241,6 +268,8 @@ class TrajectoryServer(Node):
                 return f"values must be finite, got {values}"
         elif name == "interpolator" and value not in METHODS:
             return f"{value!r} is not one of {', '.join(METHODS)}"
+        elif name == "tip_frame" and value and not self.robot.model.existFrame(value):
+            return f"{value!r} is not a frame of {self.robot.name}"
         elif name == "on_limit" and value not in ("scale", "reject"):
             return f"{value!r} is neither 'scale' nor 'reject'"
         elif name == "max_points" and (isinstance(value, bool) or not isinstance(value, int)
@@ -341,10 +370,22 @@ class TrajectoryServer(Node):
 
     # --- goals ---------------------------------------------------------------------------------
 
-    def _on_joint_goal(self, msg, message_info):
+    def _record(self, msg, message_info, topic=None):
+        """Record a received goal with its receive and source times."""
         if self._recorder is not None:
-            self._recorder.write(self._goal_topic, msg, message_info["received_timestamp"],
+            self._recorder.write(topic or self._cartesian_topics[type(msg)], msg,
+                                 message_info["received_timestamp"],
                                  message_info["source_timestamp"])
+
+    def _reject_past(self, stamp_ns, times):
+        now = self._now_ns()
+        if stamp_ns and times and stamp_ns + round(max(times) * 1e9) < now:
+            raise GoalRejected("ends_in_past", f"header.stamp + time_from_start ends "
+                                               f"{(now - stamp_ns) / 1e9 - max(times):.3f} s in "
+                                               f"the past")
+
+    def _on_joint_goal(self, msg, message_info):
+        self._record(msg, message_info, self._goal_topic)
         info = GoalInfo(next(self._goal_ids), msg.header.frame_id, math.inf,
                         self.get_parameter("interpolator").value)
         try:
@@ -355,11 +396,7 @@ class TrajectoryServer(Node):
                              [list(p.velocities) for p in msg.points],
                              [list(p.accelerations) for p in msg.points])
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            now = self._now_ns()
-            if stamp_ns and goal.times and stamp_ns + round(max(goal.times) * 1e9) < now:
-                raise GoalRejected("ends_in_past", f"header.stamp + time_from_start ends "
-                                                   f"{(now - stamp_ns) / 1e9 - max(goal.times):.3f}"
-                                                   f" s in the past")
+            self._reject_past(stamp_ns, goal.times)
             pending, dropped = self._install(
                 lambda start, motion: plan_joint_goal(goal, self.joint_names, motion, start,
                                                       limits, settings, 1.0 / self.rate_hz),
@@ -369,6 +406,10 @@ class TrajectoryServer(Node):
             self._report("rejected", info, ERROR, rejection.detail, reason=rejection.reason,
                          detail=rejection.detail)
             return
+        self._accepted(info, pending, dropped)
+
+    def _accepted(self, info, pending, dropped):
+        """Statuses and the plan, once a goal is installed."""
         info.end = pending.motion.end
         for old in dropped:
             self._final("preempted", old, WARN, f"replaced by goal {info.goal_id} before it "
@@ -382,6 +423,67 @@ class TrajectoryServer(Node):
                      time_scale=f"{trajectory.time_scale:.9g}",
                      start=f"{pending.start + self._epoch_ns / 1e9:.9f}")
         self._publish_plan(pending)
+
+    def _on_cartesian_goal(self, msg, message_info):
+        """MultiDOFJointTrajectory: joint_names[0] the tip frame (empty: tip_frame), one
+        transform per point (metres, quaternion xyzw), header.frame_id the frame they are in."""
+        self._record(msg, message_info)
+        rejection = None
+        if len(msg.joint_names) > 1:
+            rejection = ("invalid_input", f"joint_names: one frame per goal, got "
+                                          f"{list(msg.joint_names)}")
+        for i, point in enumerate(msg.points):
+            if rejection is None and len(point.transforms) != 1:
+                rejection = ("invalid_input", f"points[{i}].transforms: one transform per point "
+                                              f"(one frame per goal), got {len(point.transforms)}")
+            if rejection is None and (point.velocities or point.accelerations):
+                rejection = ("invalid_input", f"points[{i}]: velocities and accelerations "
+                                              f"(twists) are not supported yet; give poses and "
+                                              f"times only")
+        poses = [((t.translation.x, t.translation.y, t.translation.z),
+                  (t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w))
+                 for point in msg.points for t in point.transforms[:1]]
+        times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
+        frame = msg.joint_names[0] if msg.joint_names else ""
+        self._cartesian(msg.header, frame, poses, times, rejection)
+
+    def _on_pose_goal(self, msg, message_info):
+        """PoseStamped: one pose, reached on a straight line, timed from the limits."""
+        self._record(msg, message_info)
+        p, o = msg.pose.position, msg.pose.orientation
+        self._cartesian(msg.header, "", [((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))], [0.0], None)
+
+    def _cartesian(self, header, frame, poses, times, rejection):
+        """A Cartesian goal: header.frame_id is the frame the poses are in; a '#' and what follows
+        is a client tag, not part of the frame name (so `send --pose` can follow its goal)."""
+        base_frame = header.frame_id.split("#", 1)[0]
+        info = GoalInfo(next(self._goal_ids), header.frame_id, math.inf,
+                        self.get_parameter("interpolator").value)
+        try:
+            if rejection is not None:
+                raise GoalRejected(*rejection)
+            if not poses:
+                raise GoalRejected("no_points", "points is empty")
+            settings, limits = self._planning()
+            value = self.get_parameter
+            cartesian = CartesianSettings(
+                interpolator=settings.interpolator, pass_through=settings.pass_through,
+                on_limit=settings.on_limit,
+                **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
+            frame = frame or value("tip_frame").value or ""
+            stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+            self._reject_past(stamp_ns, times)
+            pending, dropped = self._install(
+                lambda start, motion: plan_cartesian_motion(
+                    self.robot, self._robot_index, motion, start, poses,
+                    times if any(times) else None, frame, base_frame, limits, cartesian,
+                    1.0 / self.rate_hz), stamp_ns, info)
+        except GoalRejected as error:
+            info.final = True
+            self._report("rejected", info, ERROR, error.detail, reason=error.reason,
+                         detail=error.detail)
+            return
+        self._accepted(info, pending, dropped)
 
     def _on_cancel(self, request, response):
         with self._lock:
