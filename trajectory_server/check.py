@@ -112,8 +112,8 @@ class Report:
         """The report as text: setpoints, rate, a table per joint, per goal, per check."""
         lines = [f"recording: {self.path}"]
         if self.truncated:
-            lines.append(f"TRUNCATED: the file ends before its footer (cut off, e.g. by "
-                         f"kill -9); checking what it holds up to its last complete chunk")
+            lines.append("TRUNCATED: the file ends before its footer (cut off, e.g. by "
+                         "kill -9); checking what it holds up to its last complete chunk")
         lines.append(f"setpoints: {self.setpoint_count} on {self.topic}, {len(self.joints)} "
                      f"joints, {self.span:.3f} s")
         lines += [f"note: {n}" for n in self.notes]

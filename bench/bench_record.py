@@ -1,0 +1,110 @@
+"""Benchmark of recording: the stream at 1000 Hz for 10 s with recording off and on (in the same
+run), the bytes per setpoint, and how long `check` takes on a synthetic 1-hour recording.
+
+    .venv/bin/python bench/bench_record.py [--seconds 10] [--hours 1]
+
+Targets (issue 5): missed ticks and period error with recording on <= 1.1x of off; check under
+10 s per hour of 1 kHz setpoints.
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_stream import measure, missed_ticks, stop  # noqa: E402  (sets the ROS domain too)
+
+import rclpy  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from trajectory_server.check import check  # noqa: E402
+from trajectory_server.recording import Recorder, read_recording  # noqa: E402
+from trajectory_server.robot import load_robot  # noqa: E402
+
+RATE = 1000.0
+
+
+def stream(node, seconds, record_to=None):
+    args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-p", f"rate_hz:={RATE}"]
+    if record_to is not None:
+        args += ["-p", "record:=true", "-p", f"record_path:={record_to}"]
+    server = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        result = measure(node, "/trajectory_server/joint_setpoints", server, RATE, seconds)
+        result["missed"] = missed_ticks(node)
+    finally:
+        stop(server)
+    return result
+
+
+def synthetic_hour(path, hours):
+    """A recording of `hours` of 1 kHz setpoints: every joint on a slow sine inside its limits."""
+    robot = load_robot("panda")
+    names = list(robot.joint_names)
+    parameters = {"rate_hz": RATE, "max_velocity": robot.max_velocity.tolist(),
+                  "max_acceleration": robot.max_acceleration.tolist(), "velocity_scaling": 1.0,
+                  "acceleration_scaling": 1.0, "goal_position_tolerance": 1e-3}
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    count = int(hours * 3600 * RATE)
+    epoch = time.time_ns()
+    omega = 0.5  # rad/s: amplitude 0.2 rad -> 0.1 rad/s, 0.05 rad/s^2
+    with Recorder(path, parameters) as recorder:
+        recorder.add_topic("/trajectory_server/joint_setpoints", JointState, qos)
+        for k in range(count):
+            t = k / RATE
+            msg = JointState(name=names, position=(robot.home + 0.2 * np.sin(omega * t)).tolist(),
+                             velocity=[0.2 * omega * np.cos(omega * t)] * len(names))
+            stamp = epoch + k * 1_000_000
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            recorder.write("/trajectory_server/joint_setpoints", msg, stamp, stamp)
+    return count
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--hours", type=float, default=1.0)
+    args = parser.parse_args()
+    rclpy.init()
+    node = rclpy.create_node("bench_record")
+    with tempfile.TemporaryDirectory() as tmp:
+        off = stream(node, args.seconds)
+        on = stream(node, args.seconds, Path(tmp) / "run.mcap")
+        recording = read_recording(Path(tmp) / "run.mcap")
+        setpoints = len(recording.on("/joint_setpoints"))
+        size = os.path.getsize(Path(tmp) / "run.mcap")
+        print(f"# bench_record: {RATE:g} Hz, {args.seconds:g} s each, {os.cpu_count()} cores")
+        print("| recording | delivered /s | missed ticks | period error p50 us | p99 us | max us |"
+              " CPU % |")
+        print("|---|---|---|---|---|---|---|")
+        for name, r in (("off", off), ("on", on)):
+            print(f"| {name} | {r['delivered']:.1f} | {r['missed']} | {r['p50']:.1f} | "
+                  f"{r['p99']:.0f} | {r['max']:.0f} | {r['cpu']:.0f} |")
+        print(f"\nratios on/off: missed ticks {on['missed'] / max(off['missed'], 1):.2f}, "
+              f"period error p50 {on['p50'] / off['p50']:.2f}, p99 {on['p99'] / off['p99']:.2f}")
+        print(f"bytes per setpoint: {size / max(setpoints, 1):.1f} ({size} bytes, {setpoints} "
+              f"setpoints and {len(recording.messages) - setpoints} other messages)")
+        path = Path(tmp) / "hour.mcap"
+        began = time.monotonic()
+        count = synthetic_hour(path, args.hours)
+        written = time.monotonic() - began
+        began = time.monotonic()
+        report = check(path)
+        took = time.monotonic() - began
+        print(f"check on a synthetic {args.hours:g} h recording ({count} setpoints, "
+              f"{os.path.getsize(path) / 1e6:.0f} MB, written in {written:.0f} s): {took:.1f} s "
+              f"({took / args.hours:.1f} s per hour; target < 10), verdict "
+              f"{'PASS' if report.passed else 'FAIL'}")
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
