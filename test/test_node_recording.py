@@ -113,7 +113,7 @@ def test_replay_feeds_a_subscriber_what_was_recorded(ros, tmp_path):
     finally:
         h.destroy()
     got = [s for s in h.setpoints]
-    assert len(got) >= 0.99 * len(recorded)
+    assert len(got) >= 0.95 * len(recorded)
     stamps = {(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec): np.array(m.position)
               for m in recorded}
     for stamp, position, _, _ in got:

@@ -154,6 +154,7 @@ def _sequence(rclpy, rate_hz):
          goal(JOINTS, [(home[:4] + [0.2, 0.15, -0.15, 0.2]).tolist(), pose], [1.5, 3.0]))
     send("4-joint goal timed from the limits", goal(JOINTS, [(home[:4] - [0.5, 0.2, 0.3, 0.2])
                                                              .tolist()]))
+    _cartesian_line(client, configure, setpoints, send)
     first = send("a long goal ...", goal(JOINTS, [(home[:4] + [1.2, 0.5, 0.6, 0.5]).tolist()],
                                          [4.0]), wait=False)
     client.spin_until(lambda: False, 1.5)
@@ -162,6 +163,42 @@ def _sequence(rclpy, rate_hz):
     client.spin_until(lambda: False, 1.2)  # one more state status
 
     return _report(client, runs, setpoints, v_max, a_max, rate_hz)
+
+
+def _cartesian_line(client, configure, setpoints, send):
+    """The tip 20 cm along x on a straight line, lspb time law (accelerate, cruise, decelerate):
+    sent, then measured on the follower's setpoints by forward kinematics."""
+    import pinocchio
+    from geometry_msgs.msg import Quaternion, Transform, Vector3
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    from .cartesian import tip_pose
+    from .robot import load_robot
+    panda = load_robot("panda")
+    start, quaternion = tip_pose(panda, setpoints[-1][1])
+    end = start + [0.2, 0.0, 0.0]
+    line = MultiDOFJointTrajectory()
+    line.header.frame_id = "panda_link0"
+    line.points = [MultiDOFJointTrajectoryPoint(transforms=[Transform(
+        translation=Vector3(x=end[0], y=end[1], z=end[2]),
+        rotation=Quaternion(x=quaternion[0], y=quaternion[1], z=quaternion[2],
+                            w=quaternion[3]))])]
+    configure(interpolator="lspb")
+    first = len(setpoints)
+    send("Cartesian: tip 20 cm along x, straight line (lspb)", line)
+    configure(interpolator="quintic")
+    rows = setpoints[first:]
+    stamps = np.array([r[0] for r in rows], dtype=np.int64)
+    tip = np.array([tip_pose(panda, r[1])[0] for r in rows])
+    along = np.clip((tip - start) @ (end - start) / 0.04, 0, 1)
+    off_line = np.linalg.norm(tip - (start + along[:, None] * (end - start)), axis=1).max()
+    speed = np.linalg.norm(np.diff(tip, axis=0), axis=1) / (np.diff(stamps) * 1e-9)
+    rotation = pinocchio.Quaternion(np.array(quaternion)).toRotationMatrix()
+    turn = max(np.linalg.norm(pinocchio.log3(rotation.T @ pinocchio.Quaternion(
+        np.array(tip_pose(panda, r[1])[1])).toRotationMatrix())) for r in rows)
+    print(f"Cartesian line: tip off the line by at most {off_line * 1e3:.4f} mm, orientation "
+          f"by at most {turn * 1e3:.4f} mrad; peak tip speed {speed.max():.4f} m/s "
+          f"(max_linear_velocity 0.25 m/s)")
 
 
 def _report(client, runs, setpoints, v_max, a_max, rate_hz):

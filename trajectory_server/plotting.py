@@ -8,17 +8,19 @@ import numpy as np  # noqa: E402
 
 
 def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=None,
-                  max_velocity=None, max_acceleration=None):
-    """Three stacked plots against time t (K,) seconds: q, qd, qdd (K, J), one line per joint.
+                  max_velocity=None, max_acceleration=None, extra_rows=()):
+    """Stacked plots against time t (K,) seconds: q, qd, qdd (K, J), one line per joint.
 
-    knot_times (N,): vertical markers; max_velocity / max_acceleration (J,): dashed limit lines.
-    Writes a PNG to `path`.
+    knot_times (N,): vertical markers; max_velocity / max_acceleration (J,): dashed limit lines;
+    extra_rows: more (values (K, n), y label, line labels, limits (n,) or None) rows below, such
+    as a Cartesian goal's tip path and speed. Writes a PNG to `path`.
     """
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
-    rows = ((q, f"Position [{unit}]", None), (qd, f"Velocity [{unit}/s]", max_velocity),
-            (qdd, f"Acceleration [{unit}/s²]", max_acceleration))
-    for ax, (values, ylabel, limit) in zip(axes, rows):
-        for k, label in enumerate(labels):
+    rows = [(q, f"Position [{unit}]", labels, None),
+            (qd, f"Velocity [{unit}/s]", labels, max_velocity),
+            (qdd, f"Acceleration [{unit}/s²]", labels, max_acceleration), *extra_rows]
+    fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(8, 2.3 * len(rows) + 0.2))
+    for ax, (values, ylabel, names, limit) in zip(axes, rows):
+        for k, label in enumerate(names):
             line, = ax.plot(t, values[:, k], label=label)
             if limit is not None and np.isfinite(limit[k]):
                 for sign in (1, -1):
@@ -28,8 +30,9 @@ def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=Non
         ax.set_ylabel(ylabel)
         ax.grid(True)
     axes[0].set_title(title)
-    if len(labels) > 1:
-        axes[0].legend(loc="best", fontsize="small")
+    for ax, (_, _, names, _) in zip(axes, rows):
+        if len(names) > 1 and (ax is axes[0] or names is not labels):
+            ax.legend(loc="best", fontsize="small")
     axes[-1].set_xlabel("Time [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -62,7 +65,26 @@ def plot_recording(recording, path):
 
     plot_profiles(path, t, q, qd, qdd, f"{recording.path.name}: setpoints",
                   list(messages[0].name), knot_times=starts,
-                  max_velocity=limit("max_velocity"), max_acceleration=limit("max_acceleration"))
+                  max_velocity=limit("max_velocity"), max_acceleration=limit("max_acceleration"),
+                  extra_rows=_tip_rows(recording, messages, t, q))
+
+
+def _tip_rows(recording, messages, t, q):
+    """For a recording with Cartesian goals: the tip path (x, y, z in the model's root frame)
+    and the tip speed, from forward kinematics of the setpoints with the recorded robot."""
+    if not (recording.on("/cartesian_trajectory") or recording.on("/pose_goal")):
+        return ()
+    from .cartesian import tip_pose
+    from .robot import load_robot
+    parameters = recording.parameters
+    robot = load_robot(parameters.get("robot") or "panda")
+    index = [robot.joint_names.index(n) for n in messages[0].name]
+    frame = parameters.get("tip_frame") or ""
+    tip = np.array([tip_pose(robot, positions, frame, joint_index=index)[0] for positions in q])
+    speed = np.linalg.norm(np.gradient(tip, t, axis=0), axis=1)[:, None]
+    limit = parameters.get("max_linear_velocity")
+    return ((tip, "Tip position [m]", ["x", "y", "z"], None),
+            (speed, "Tip speed [m/s]", ["speed"], None if limit is None else [float(limit)]))
 
 
 def plot_comparison(positions, times, path, max_velocity, max_acceleration, labels,

@@ -7,6 +7,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from .recording import message_class, read_recording
 
+MATCH_SETTLE = 0.3
+"""Seconds to wait once a publisher sees its subscribers: the subscriber's side of the match
+can lag, and a reliable volatile message sent before it completes is lost."""
+
 
 def replay(node, path, rate=1.0, topics=None, loop=False, wait_for_subscribers=2.0, log=print):
     """Publish every recorded message (its CDR bytes, unchanged) on its topic at its log time,
@@ -34,6 +38,7 @@ def replay(node, path, rate=1.0, topics=None, loop=False, wait_for_subscribers=2
     while time.monotonic() < deadline and not all(p.get_subscription_count()
                                                   for p in publishers.values()):
         time.sleep(0.02)
+    time.sleep(MATCH_SETTLE)
     wanted.sort(key=lambda m: m.log_time)
     first = wanted[0].log_time
     published = 0
