@@ -62,6 +62,15 @@ def test_a_recorded_run_opens_in_rosbags_and_checks_clean(ros, tmp_path):
     assert [g.outcome for g in report.goals] == ["succeeded", "succeeded"]
 
 
+def test_sigterm_closes_the_file_complete(ros, tmp_path):
+    from rosbags.highlevel import AnyReader
+    path = tmp_path / "terminated.mcap"
+    recorded_run(ros, path, [([J1], [[0.3]], [0.5])], stop=signal.SIGTERM)
+    assert not read_recording(path).truncated
+    with AnyReader([path]) as reader:  # indexed: it needs the summary and footer
+        assert reader.message_count > 50
+
+
 def test_kill_9_leaves_all_but_the_last_second_readable(ros, tmp_path):
     path = tmp_path / "killed.mcap"
     recorded_run(ros, path, [([J1], [[0.3]], [0.5])], stop=signal.SIGKILL)
