@@ -22,6 +22,7 @@ import time
 import numpy as np
 import pinocchio
 
+from timing import median_and_min
 from trajectory_server import cartesian
 from trajectory_server.cartesian import CartesianSettings, plan_cartesian_goal, tip_pose
 from trajectory_server.robot import load_robot
@@ -53,16 +54,6 @@ def plain_dls(robot, start, target_positions, target_rotations, tolerances):
             q[:n] += jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping, error)
         solutions[k] = q[:n]
     return solutions
-
-
-def median_time(function, repeat):
-    function()  # warm up
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), min(times)
 
 
 def main():
@@ -104,12 +95,12 @@ def main():
         assert trajectory.time_scale == 1.0, "the line should fit its 2 s"
         count = len(trajectory.times)
         ik_seconds.clear()
-        plan_time, plan_min = median_time(planned, args.repeat)
+        plan_time, plan_min = median_and_min(planned, args.repeat)
         ik_time = statistics.median(ik_seconds)
         targets = cartesian._Arm(panda, None, "", "").to_world(trajectory.target_positions,
                                                                trajectory.target_rotations)
         tolerances = (settings.ik_position_tolerance, settings.ik_orientation_tolerance)
-        plain_time, plain_min = median_time(lambda: plain_dls(panda, panda.home, *targets,
+        plain_time, plain_min = median_and_min(lambda: plain_dls(panda, panda.home, *targets,
                                                               tolerances), args.repeat)
         per_setpoint = plan_time / count * 1e6
         met = per_setpoint <= TARGET_US_PER_SETPOINT and plan_time * 1e3 <= TARGET_MS_PER_PLAN

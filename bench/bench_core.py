@@ -11,25 +11,18 @@ CubicSpline takes to evaluate p, v and a (ratio <= 1.0).
 import argparse
 import os
 import platform
-import statistics
-import time
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from timing import median_and_min
 from trajectory_server.interpolation import METHODS, plan
 
 JOINTS, KNOTS, SAMPLES = 7, 100, 100_000
 
 
 def median_us(function, repeat):
-    function()  # warm up
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e6
+    return median_and_min(function, repeat)[0] * 1e6
 
 
 def main():

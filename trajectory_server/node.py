@@ -386,21 +386,29 @@ class TrajectoryServer(Node):
 
     def _on_joint_goal(self, msg, message_info):
         self._record(msg, message_info, self._goal_topic)
-        info = GoalInfo(next(self._goal_ids), msg.header.frame_id, math.inf,
-                        self.get_parameter("interpolator").value)
-        try:
+
+        def prepare():
             settings, limits = self._planning()
             goal = JointGoal(list(msg.joint_names), [list(p.positions) for p in msg.points],
                              [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
                               for p in msg.points],
                              [list(p.velocities) for p in msg.points],
                              [list(p.accelerations) for p in msg.points])
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            self._reject_past(stamp_ns, goal.times)
-            pending, dropped = self._install(
-                lambda start, motion: plan_joint_goal(goal, self.joint_names, motion, start,
-                                                      limits, settings, 1.0 / self.rate_hz),
-                stamp_ns, info)
+            return goal.times, lambda start, motion: plan_joint_goal(
+                goal, self.joint_names, motion, start, limits, settings, 1.0 / self.rate_hz)
+
+        self._submit(msg.header, prepare)
+
+    def _submit(self, header, prepare):
+        """Number a goal, plan and install it, and report it: `prepare()` checks the message
+        and returns (times, build) for `_install`, or raises GoalRejected."""
+        info = GoalInfo(next(self._goal_ids), header.frame_id, math.inf,
+                        self.get_parameter("interpolator").value)
+        stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+        try:
+            times, build = prepare()
+            self._reject_past(stamp_ns, times)
+            pending, dropped = self._install(build, stamp_ns, info)
         except GoalRejected as rejection:
             info.final = True
             self._report("rejected", info, ERROR, rejection.detail, reason=rejection.reason,
@@ -457,9 +465,8 @@ class TrajectoryServer(Node):
         """A Cartesian goal: header.frame_id is the frame the poses are in; a '#' and what follows
         is a client tag, not part of the frame name (so `send --pose` can follow its goal)."""
         base_frame = header.frame_id.split("#", 1)[0]
-        info = GoalInfo(next(self._goal_ids), header.frame_id, math.inf,
-                        self.get_parameter("interpolator").value)
-        try:
+
+        def prepare():
             if rejection is not None:
                 raise GoalRejected(*rejection)
             if not poses:
@@ -470,20 +477,13 @@ class TrajectoryServer(Node):
                 interpolator=settings.interpolator, pass_through=settings.pass_through,
                 on_limit=settings.on_limit,
                 **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
-            frame = frame or value("tip_frame").value or ""
-            stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-            self._reject_past(stamp_ns, times)
-            pending, dropped = self._install(
-                lambda start, motion: plan_cartesian_motion(
-                    self.robot, self._robot_index, motion, start, poses,
-                    times if any(times) else None, frame, base_frame, limits, cartesian,
-                    1.0 / self.rate_hz), stamp_ns, info)
-        except GoalRejected as error:
-            info.final = True
-            self._report("rejected", info, ERROR, error.detail, reason=error.reason,
-                         detail=error.detail)
-            return
-        self._accepted(info, pending, dropped)
+            tip = frame or value("tip_frame").value or ""
+            return times, lambda start, motion: plan_cartesian_motion(
+                self.robot, self._robot_index, motion, start, poses,
+                times if any(times) else None, tip, base_frame, limits, cartesian,
+                1.0 / self.rate_hz)
+
+        self._submit(header, prepare)
 
     def _on_cancel(self, request, response):
         with self._lock:
