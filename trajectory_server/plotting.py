@@ -13,17 +13,18 @@ def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=Non
 
     knot_times (N,): vertical markers; max_velocity / max_acceleration (J,): dashed limit lines;
     extra_rows: more (values (K, n), y label, line labels, limits (n,) or None) rows below, such
-    as a Cartesian goal's tip path and speed. Writes a PNG to `path`.
+    as a Cartesian goal's tip path and speed (their limits drawn on the positive side only).
+    Writes a PNG to `path`.
     """
     rows = [(q, f"Position [{unit}]", labels, None),
             (qd, f"Velocity [{unit}/s]", labels, max_velocity),
             (qdd, f"Acceleration [{unit}/s²]", labels, max_acceleration), *extra_rows]
     fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(8, 2.3 * len(rows) + 0.2))
-    for ax, (values, ylabel, names, limit) in zip(axes, rows):
+    for row, (ax, (values, ylabel, names, limit)) in enumerate(zip(axes, rows)):
         for k, label in enumerate(names):
             line, = ax.plot(t, values[:, k], label=label)
             if limit is not None and np.isfinite(limit[k]):
-                for sign in (1, -1):
+                for sign in (1, -1) if row < 3 else (1,):  # joint limits are +-, a speed's not
                     ax.axhline(sign * limit[k], color=line.get_color(), ls="--", lw=0.8)
         for knot in () if knot_times is None else knot_times:
             ax.axvline(knot, color="0.6", lw=0.6, ls=":")
