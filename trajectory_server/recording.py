@@ -50,6 +50,10 @@ METADATA_NAME = "trajectory_server"
 """Name of the MCAP metadata record that holds the parameters."""
 CHUNK_PERIOD = 0.5
 """Seconds: the longest a chunk stays open, by the wall clock and by log time."""
+WRITE_BATCH_PERIOD = 0.02
+"""Seconds the writer thread waits once it has drained the queue, so that at 1 kHz it wakes
+~50 times a second with a batch, rather than once per message (on 2 cores each wake-up competes
+with the setpoint thread)."""
 CHUNK_SIZE = 768 * 1024
 """Bytes (uncompressed): a chunk is also closed when it grows past this (rosbag2's default)."""
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -324,6 +328,8 @@ class Recorder:
                 writer.add_message(channels[topic], log_time, serialize(msg), publish_time)
                 if opened is None:
                     opened = (time.monotonic(), log_time)
+                if self._queue.empty():  # drained: let a batch gather (fewer wake-ups)
+                    time.sleep(WRITE_BATCH_PERIOD)
             if opened is not None and (
                     time.monotonic() - opened[0] >= CHUNK_PERIOD
                     or (log_time is not None and log_time - opened[1] >= CHUNK_PERIOD * 1e9)):
