@@ -158,7 +158,8 @@ def _sequence(rclpy, rate_hz):
     first = send("a long goal ...", goal(JOINTS, [(home[:4] + [1.2, 0.5, 0.6, 0.5]).tolist()],
                                          [4.0]), wait=False)
     client.spin_until(lambda: False, 1.5)
-    send("... preempted mid-motion by a goal home", goal(JOINTS, [home[:4].tolist()], [2.5]))
+    send("... preempted mid-motion by a goal home (all 7 joints)",
+         goal([f"panda_joint{k}" for k in range(1, 8)], [home.tolist()], [2.5]))
     client.final_status(first, 5)
     client.spin_until(lambda: False, 1.2)  # one more state status
 
