@@ -124,8 +124,9 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     synchronize: all joints start and stop together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
     in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
-    accelerations[0], and being physical they are not scaled by a stretch of time. Velocity: cubic, spline, quintic and lspb (its first blend starts from
-    it; two knots get a midpoint knot for that); acceleration: quintic only. If no stretch of time
+    accelerations[0], and being physical they are not scaled by a stretch of time. Velocity:
+    cubic, spline, quintic and lspb (its first blend starts from it; two knots get a midpoint
+    knot for that); acceleration: quintic only. If no stretch of time
     lets the limits hold from that state (say at full speed with the acceleration pointing
     outward), TrajectoryError with reason "start_state" is raised: brake first (`stop`).
     Raises TrajectoryError for input that cannot be planned.

@@ -46,11 +46,6 @@ class Motion:
                 q[part.joints], qd[part.joints], qdd[part.joints] = pq[0], pqd[0], pqdd[0]
         return q, qd, qdd
 
-    def at_rest(self, t):
-        """The motion from time t on: holding the state reached at t, with no parts (the state at
-        t must be at rest)."""
-        return Motion(self.sample(t)[0])
-
 
 @dataclass(frozen=True)
 class Limits:

@@ -508,15 +508,20 @@ class TrajectoryServer(Node):
             goal.final = True
             self._report(event, goal, level, message)
 
-    def _report(self, event, goal, level, message, **values):
+    def _publish_status(self, level, message, values):
+        """One ~/status message with these key-value pairs."""
         status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(),
                                   message=message, hardware_id=self.robot.name)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        self._publish(self._status, status)
+
+    def _report(self, event, goal, level, message, **values):
+        """A goal event (goal None: an event of the node's) on ~/status and in the log."""
         keys = {"event": event, "goal_id": str(goal.goal_id) if goal else "",
                 "client_tag": goal.client_tag if goal else "",
                 "interpolator": goal.interpolator if goal else ""}
         keys.update(values)
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in keys.items()]
-        self._publish(self._status, status)
+        self._publish_status(level, message, keys)
         text = f"goal {keys['goal_id'] or '-'} {event}: {message}"
         if level == ERROR:  # one call site per severity: rclpy's logger insists
             self.get_logger().error(text)
@@ -528,16 +533,12 @@ class TrajectoryServer(Node):
     def _publish_state(self):
         with self._lock:
             active = self._active or next((p.goal for p in self._pending if p.goal), None)
-        status = DiagnosticStatus(level=OK, name=self.get_fully_qualified_name(),
-                                  hardware_id=self.robot.name,
-                                  message="executing" if active else "idle")
         values = {"event": "state", "goal_id": str(active.goal_id) if active else "",
                   "client_tag": active.client_tag if active else "",
                   "state": "executing" if active else "idle",
                   "missed_ticks": str(self._loop.missed), "sent_ticks": str(self._loop.sent),
                   "recording": self._recording_state}
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self._publish(self._status, status)
+        self._publish_status(OK, values["state"], values)
 
     def _publish_plan(self, pending):
         """The plan's knots (positions, velocities, accelerations, times) from its start state."""
@@ -587,14 +588,8 @@ class TrajectoryServer(Node):
         an event, and in every `state` status from then on."""
         with self._lock:
             self._recording_state = f"failed: {error}"
-        status = DiagnosticStatus(level=ERROR, name=self.get_fully_qualified_name(),
-                                  hardware_id=self.robot.name,
-                                  message=f"recording stopped: {error}")
-        status.values = [KeyValue(key="event", value="recording_failed"),
-                         KeyValue(key="goal_id", value=""), KeyValue(key="client_tag", value=""),
-                         KeyValue(key="detail", value=str(error))]
-        self._status.publish(status)
-        self.get_logger().error(f"recording stopped: {error}")
+        self._report("recording_failed", None, ERROR, f"recording stopped: {error}",
+                     detail=str(error))
 
     def _publish(self, publisher, msg):
         publisher.publish(msg)

@@ -236,10 +236,6 @@ class PiecewisePolynomial:
         merged[..., 0] = np.where(held, final_positions, merged[..., 0])
         return cls(breaks, merged, final_positions)
 
-    @property
-    def end_time(self):
-        return self.breaks[-1]
-
     def peaks(self):
         """Exact peaks of |velocity| and |acceleration| in each segment, each (M, J)."""
         h = np.diff(self.breaks)[:, None]
