@@ -59,6 +59,8 @@ def test_another_robot_in_a_namespace_with_a_remapped_name(ros):
     ("joint_names", "[panda_joint1,elbow]", "elbow"),
     ("initial_positions", "[0.0,0.0,0.0,0.0,0.0,0.0,0.0]", "panda_joint4"),
     ("max_velocity", "[1.0,2.0]", "max_velocity"),
+    ("thread_priority", "100", "0..99"),
+    ("thread_priority", "2.5", "0..99"),
 ])
 def test_bad_start_up_values_stop_the_node_with_the_reason(parameter, value, words):
     result = subprocess.run([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from trajectory_server.interpolation import TrajectoryError, plan, stop
+from trajectory_server.motion import Motion, Part
 
 V_MAX = np.array([1.0, 1.5])
 A_MAX = np.array([2.0, 3.0])
@@ -87,3 +88,18 @@ def test_stop_brakes_at_the_acceleration_limit_and_holds():
     assert np.all(np.abs(qdd) <= a_max + 1e-12)
     assert np.all(np.diff(np.abs(qd), axis=0) <= 1e-12)  # speed only falls
     assert np.all(qd[-1] == 0)
+
+
+def test_a_motion_moved_in_time_is_the_same_motion_later():
+    """Motion.moved: what a plan made for one tick looks like when it starts on a later one (the
+    node does this for goals from rest)."""
+    q0 = np.array([0.1, -0.4, 0.7])
+    first = plan(np.array([q0, [0.5, -0.2, 0.3]]), [0.0, 1.2], method="quintic")
+    second = plan(np.array([[0.5], [0.9]]), [0.0, 0.8], method="cubic")
+    motion = Motion(q0, (Part(2.0, np.arange(3), first), Part(3.5, np.array([0]), second)))
+    moved = motion.moved(2.0, 2.75)
+    assert [p.start for p in moved.parts] == [2.75, 4.25]
+    assert moved.end == pytest.approx(motion.end + 0.75, abs=1e-12)
+    for t in np.linspace(1.0, 6.0, 101):
+        for before, after in zip(motion.sample(t), moved.sample(t + 0.75)):
+            np.testing.assert_allclose(after, before, atol=1e-12)

@@ -7,7 +7,7 @@ and a later part takes over the joints it names. Before the first part, and for 
 drives, the motion holds `hold_positions`.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,6 +34,12 @@ class Motion:
     @property
     def end(self):
         return max((p.end for p in self.parts), default=-np.inf)
+
+    def moved(self, start, new_start):
+        """The same motion with what happens from `start` on moved to `new_start` (seconds):
+        each part keeps its offset from `start`."""
+        return replace(self, parts=tuple(replace(p, start=new_start + (p.start - start))
+                                         for p in self.parts))
 
     def sample(self, t):
         """State at time t (seconds): position, velocity, acceleration, each (J,)."""

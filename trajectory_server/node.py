@@ -42,8 +42,9 @@ NODE_NAME = "trajectory_server"
 STATE_PERIOD = 1.0  # seconds between `event: state` statuses
 GIL_SWITCH_INTERVAL = 1e-4  # seconds
 MIN_PLAN_MARGIN, MAX_PLAN_MARGIN = 0.0005, 0.05
-"""Seconds between a goal's arrival and the first tick its plan may start on: 1.5 times the last
-planning time, within these bounds (twice it after a plan that came too late for its tick)."""
+"""Seconds between a goal's arrival and the first tick its plan may start on while the arm moves:
+1.5 times the last planning time, within these bounds (twice it after a plan that came too late
+for its tick)."""
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 # name: (default, description). None: empty, filled in from the robot at start-up.
@@ -53,6 +54,8 @@ PARAMETERS = {
     "joint_names": (None, "joints to drive, in this order (default: the robot's arm joints); "
                           "fixed at start-up"),
     "rate_hz": (100.0, "setpoint rate in Hz; fixed at start-up"),
+    "thread_priority": (50, "SCHED_FIFO priority (1-99) of the setpoint thread, if the system "
+                            "allows it; 0: normal scheduling; fixed at start-up"),
     "interpolator": ("quintic", "linear | cubic | spline | quintic | lspb"),
     "blend_acceleration": (None, "lspb |acceleration| in rad/s^2: one value, or one per joint; "
                                  "empty: max_acceleration"),
@@ -85,7 +88,8 @@ PARAMETERS = {
     "record_path": ("", "MCAP file or folder (default runs/trajectory_server_<UTC time>.mcap); "
                         "fixed at start-up"),
 }
-FIXED = ("robot", "joint_names", "rate_hz", "initial_positions", "record", "record_path")
+FIXED = ("robot", "joint_names", "rate_hz", "thread_priority", "initial_positions", "record",
+         "record_path")
 CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
                      "max_angular_acceleration", "ik_position_tolerance",
                      "ik_orientation_tolerance", "singularity_threshold", "max_joint_step")
@@ -122,7 +126,7 @@ class TrajectoryServer(Node):
                 default = Parameter.Type.STRING_ARRAY
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, read_only=name in FIXED,
-                dynamic_typing=name in NUMBERS + NUMBER_LISTS + ("max_points",)))
+                dynamic_typing=name in NUMBERS + NUMBER_LISTS + ("max_points", "thread_priority")))
         if self.get_clock().ros_time_is_active:
             raise ValueError("use_sim_time: the setpoint stream runs on the system clock")
         self.robot = load_robot(self.get_parameter("robot").value)
@@ -167,13 +171,18 @@ class TrajectoryServer(Node):
         self._plan_margin = MIN_PLAN_MARGIN  # seconds from now to the first tick a plan may use
         self._warm_up()
         self._state_timer = self.create_timer(STATE_PERIOD, self._publish_state)
-        self._loop = TickLoop(self.rate_hz, self._now_ns, self._on_tick)
+        priority = self.get_parameter("thread_priority").value
+        self._loop = TickLoop(self.rate_hz, self._now_ns, self._on_tick, priority=priority)
         self._epoch_ns = self._loop.epoch_ns
         self._loop.start()
-        self.get_logger().info(
-            f"streaming {j} joints of {self.robot.name} at {self.rate_hz:g} Hz on "
-            f"{self.resolve_topic_name('~/joint_setpoints')}; goals on "
-            f"{self.resolve_topic_name('~/joint_trajectory')}")
+        text = (f"streaming {j} joints of {self.robot.name} at {self.rate_hz:g} Hz on "
+                f"{self.resolve_topic_name('~/joint_setpoints')} (setpoint thread: "
+                f"{self._loop.scheduling}); goals on "
+                f"{self.resolve_topic_name('~/joint_trajectory')}")
+        if priority and not self._loop.scheduling.startswith("SCHED_FIFO"):
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
 
     def _warm_up(self):
         """Plan once with every interpolator, so that the first goal does not pay for first use
@@ -275,6 +284,9 @@ class TrajectoryServer(Node):
         elif name == "max_points" and (isinstance(value, bool) or not isinstance(value, int)
                                        or value < 1):
             return f"expected a positive integer, got {value!r}"
+        elif name == "thread_priority" and (isinstance(value, bool) or not isinstance(value, int)
+                                            or not 0 <= value <= 99):
+            return f"expected an integer in 0..99, got {value!r}"
         return None
 
     def _on_set_parameters(self, parameters):
@@ -319,6 +331,18 @@ class TrajectoryServer(Node):
     # --- the stream ----------------------------------------------------------------------------
 
     def _on_tick(self, k, deadline_ns):
+        """One tick of the stream. Once ROS has shut down (on Ctrl-C rclpy's signal handler
+        invalidates the context before main() stops the stream) the stream stops, rather than
+        fail to publish."""
+        try:
+            self._tick(k, deadline_ns)
+        except Exception:
+            if self.context.ok():
+                raise
+            self._loop.stop()
+
+    def _tick(self, k, deadline_ns):
+        """The setpoint for tick k, and the goal events it brings (switch, preemption, end)."""
         t = self._seconds(deadline_ns)
         preempted, finished = [], None
         with self._lock:
@@ -345,19 +369,30 @@ class TrajectoryServer(Node):
         """Plan with `build(start, motion)` from the first tick at or after earliest_ns that the
         stream has not reached yet, continuing what the stream will be running then, and switch
         to the result on that tick. Returns the Pending installed and the goals of the pending
-        motions it drops (those that would have started later)."""
+        motions it drops (those that would have started later).
+
+        If nothing is left to run from that tick on (the arm is at rest), the plan does not
+        depend on when it starts: it is made for that tick, then moved to the first tick the
+        stream has not reached once it is ready. Otherwise it starts from the state a planning
+        margin ahead (1.5 times the last planning time), and is made again if the stream got
+        there first."""
         for _ in range(8):
             with self._lock:
                 now = self._now_ns()
-                k = max(self._last_tick + 1, self._loop.index_at_or_after(
-                    max(earliest_ns, now + round(self._plan_margin * 1e9))))
-                start = self._seconds(self._loop.deadline_ns(k))
-                earlier = [p for p in self._pending if p.start <= start]
-                base = earlier[-1].motion if earlier else self._motion
+                k, start, base = self._free_tick(max(earliest_ns, now))
+                at_rest = base.end <= start
+                if not at_rest:
+                    k, start, base = self._free_tick(
+                        max(earliest_ns, now + round(self._plan_margin * 1e9)))
             began = self._now_ns()
             motion = build(start, base)
             spent = (self._now_ns() - began) / 1e9
             with self._lock:
+                if at_rest:
+                    moved_k, moved_start, moved_base = self._free_tick(
+                        max(earliest_ns, self._now_ns()))
+                    if moved_base is base:
+                        k, start, motion = moved_k, moved_start, motion.moved(start, moved_start)
                 if self._last_tick < k:
                     dropped = [p.goal for p in self._pending if p.start > start and p.goal]
                     pending = Pending(start, motion, goal)
@@ -367,6 +402,14 @@ class TrajectoryServer(Node):
                     return pending, dropped
             self._plan_margin = min(max(self._plan_margin, 2 * spent), MAX_PLAN_MARGIN)
         raise GoalRejected("busy", "the stream moved on before the plan was ready, 8 times")
+
+    def _free_tick(self, t_ns):
+        """(k, start, base): the first tick at or after t_ns that the stream has not reached,
+        its time in seconds, and the motion the stream will be running then. Under the lock."""
+        k = max(self._last_tick + 1, self._loop.index_at_or_after(t_ns))
+        start = self._seconds(self._loop.deadline_ns(k))
+        earlier = [p for p in self._pending if p.start <= start]
+        return k, start, earlier[-1].motion if earlier else self._motion
 
     # --- goals ---------------------------------------------------------------------------------
 
@@ -537,7 +580,7 @@ class TrajectoryServer(Node):
                   "client_tag": active.client_tag if active else "",
                   "state": "executing" if active else "idle",
                   "missed_ticks": str(self._loop.missed), "sent_ticks": str(self._loop.sent),
-                  "recording": self._recording_state}
+                  "scheduling": self._loop.scheduling, "recording": self._recording_state}
         self._publish_status(OK, values["state"], values)
 
     def _publish_plan(self, pending):

@@ -6,6 +6,7 @@ epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits th
 No ROS imports.
 """
 
+import os
 import threading
 
 MAX_SPIN_NS = 1_000_000
@@ -17,16 +18,36 @@ START_DELAY_NS = 50_000_000
 missed ticks."""
 
 
+def realtime_priority(priority):
+    """Put the calling thread under SCHED_FIFO at `priority` (1-99), as ros2_control's controller
+    manager does for its loop: it then preempts the ordinary threads of every process on its core
+    (the executor, DDS, the recorder, other nodes). Returns how the thread is scheduled, e.g.
+    'SCHED_FIFO 50', or 'normal (...why not...)'. Needs root, CAP_SYS_NICE or an rtprio limit
+    (`ulimit -r`, /etc/security/limits.conf); Linux only. The kernel's real-time throttling
+    (sched_rt_runtime_us, 95 % by default) keeps a runaway loop from freezing a core."""
+    if priority <= 0:
+        return "normal"
+    if not hasattr(os, "sched_setscheduler"):
+        return "normal (SCHED_FIFO is not available on this platform)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as error:
+        return (f"normal (SCHED_FIFO {priority} refused: {error.strerror}; allow it with an "
+                f"rtprio limit, e.g. `ulimit -r {priority}`, or CAP_SYS_NICE)")
+    return f"SCHED_FIFO {priority}"
+
+
 class TickLoop:
     """Calls `tick(k, deadline_ns)` for k = 0, 1, 2, ... at deadline_ns = epoch_ns + k/rate
     (epoch_ns: by default START_DELAY_NS from now).
 
     `now_ns` is the clock the deadlines are on (the node's ROS clock). A tick that cannot start
     before the next one is due is skipped and counted in `missed`: a stall never produces a burst
-    of late ticks.
+    of late ticks. `priority` > 0 runs the loop's thread under SCHED_FIFO if the system allows
+    it (`realtime_priority`); `scheduling` says what it got once `start()` has returned.
     """
 
-    def __init__(self, rate_hz, now_ns, tick, epoch_ns=None):
+    def __init__(self, rate_hz, now_ns, tick, epoch_ns=None, priority=0):
         self.rate_hz = float(rate_hz)
         self._now_ns = now_ns
         self._tick = tick
@@ -34,6 +55,9 @@ class TickLoop:
         self.missed = 0
         self.sent = 0
         self._spin_ns = min(MAX_SPIN_NS, round(0.2e9 / self.rate_hz))
+        self._priority = priority
+        self.scheduling = None
+        self._started = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="trajectory_server-stream",
                                         daemon=True)
@@ -51,6 +75,7 @@ class TickLoop:
 
     def start(self):
         self._thread.start()
+        self._started.wait()
 
     def stop(self):
         self._stop.set()
@@ -58,6 +83,8 @@ class TickLoop:
             self._thread.join(timeout=2.0)
 
     def _run(self):
+        self.scheduling = realtime_priority(self._priority)
+        self._started.set()
         k = 0
         while not self._stop.is_set():
             deadline = self.deadline_ns(k)
