@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_stream import measure, missed_ticks, stop  # noqa: E402  (sets the ROS domain too)
+from bench_stream import measure, node_state, stop  # noqa: E402  (sets the ROS domain too)
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -38,7 +38,7 @@ def stream(node, seconds, record_to=None):
     server = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         result = measure(node, "/trajectory_server/joint_setpoints", server, RATE, seconds)
-        result["missed"] = missed_ticks(node)
+        result["missed"] = int(node_state(node).get("missed_ticks", -1))
     finally:
         stop(server)
     return result

@@ -64,11 +64,16 @@ def stop(process):
 
 
 def measure(node, topic, process, rate, seconds):
-    """Receive `topic` for `seconds`; delivered rate, period error, CPU of `process`."""
+    """Receive `topic` for `seconds`; delivered rate, period error, CPU of `process`.
+
+    The period error is taken twice: between the times this process's middleware received the
+    setpoints (the rmw `received_timestamp`: what a subscriber gets, before its own executor
+    adds its delay), and between the times its Python callback ran."""
     received = []
     sub = node.create_subscription(
-        JointState, topic, lambda m: received.append(
-            (time.perf_counter(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)),
+        JointState, topic, lambda m, info: received.append(
+            (info["received_timestamp"], time.time_ns(),
+             m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     end = time.monotonic() + 30
     while not received and time.monotonic() < end:
@@ -81,18 +86,24 @@ def measure(node, topic, process, rate, seconds):
     elapsed = time.monotonic() - t0
     cpu = (cpu_seconds(process.pid) - cpu0) / elapsed
     node.destroy_subscription(sub)
-    arrivals = np.array([r[0] for r in received])
-    stamps = np.array([r[1] for r in received])
-    error = np.abs(np.diff(arrivals) - 1.0 / rate) * 1e6
+    times = np.array(received, dtype=np.int64)
+    period_ns = 1e9 / rate
+
+    def error_us(arrivals):
+        return np.abs(np.diff(arrivals) - period_ns) / 1e3
+
+    at_reception, at_callback = error_us(times[:, 0]), error_us(times[:, 1])
+    stamps = times[:, 2]
     # Delivered: setpoints per second of their own stamps (a backlog in this subscriber does not
-    # inflate it); the period error is what this subscriber sees between arrivals.
-    return dict(delivered=(len(stamps) - 1) / (stamps[-1] - stamps[0]),
-                p50=np.percentile(error, 50), p99=np.percentile(error, 99), max=error.max(),
+    # inflate it).
+    return dict(delivered=(len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9),
+                p50=np.percentile(at_reception, 50), p99=np.percentile(at_reception, 99),
+                max=at_reception.max(), callback_p50=np.percentile(at_callback, 50),
                 cpu=100 * cpu)
 
 
-def missed_ticks(node, seconds=1.5):
-    """The node's missed-tick counter from its next `event: state` status."""
+def node_state(node, seconds=1.5):
+    """The node's next `event: state` status as a dict (missed_ticks, scheduling, ...), or {}."""
     states = []
     sub = node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
                                    lambda m: states.append({kv.key: kv.value for kv in m.values}),
@@ -102,14 +113,15 @@ def missed_ticks(node, seconds=1.5):
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_subscription(sub)
     state = [s for s in states if s.get("event") == "state"]
-    return int(state[-1]["missed_ticks"]) if state else -1
+    return state[-1] if state else {}
 
 
-def latency(node, trials=10):
+def latency(node, trials=20):
     """Seconds from publishing a goal to the stamp of the first setpoint of its plan (its t = 0,
     which the `accepted` status gives): the node publishes each setpoint within tens of
     microseconds of its stamp. Measured on the stamps, so that this subscriber's own backlog at
-    1 kHz does not count."""
+    1 kHz does not count. Each goal starts from rest (the one before has ended). One goal first,
+    not counted: the first message on a new DDS connection takes ~0.1 s while it is matched."""
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     statuses = []
     node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
@@ -118,7 +130,7 @@ def latency(node, trials=10):
     while goals.get_subscription_count() == 0:
         rclpy.spin_once(node, timeout_sec=0.05)
     results = []
-    for i in range(trials):
+    for i in range(trials + 1):
         tag = f"latency-{i}"
         msg = JointTrajectory(joint_names=["panda_joint1"])
         msg.header.frame_id = tag
@@ -137,7 +149,13 @@ def latency(node, trials=10):
         end = time.monotonic() + 1.2
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
-    return np.array(results)
+    return np.array(results[1:])
+
+
+def row(publisher, rate, result, missed):
+    print(f"| {publisher} | {rate:g} | {result['delivered']:.1f} | {missed} | "
+          f"{result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
+          f"{result['callback_p50']:.1f} | {result['cpu']:.0f} |", flush=True)
 
 
 def main():
@@ -150,36 +168,36 @@ def main():
     print(f"# bench_stream: {args.seconds:g} s per rate, {os.cpu_count()} cores, "
           f"Python {sys.version.split()[0]}")
     print("| publisher | rate Hz | delivered /s | missed ticks | period error p50 us | p99 us | "
-          "max us | CPU % of a core |")
-    print("|---|---|---|---|---|---|---|---|")
-    for rate in (float(r) for r in args.rates.split(",")):
-        server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
-                                   f"rate_hz:={rate}"], stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL)
-        before = None
-        try:
-            result = measure(node, "/trajectory_server/joint_setpoints", server, rate,
-                             args.seconds)
-            before = missed_ticks(node)
-            lat = latency(node) if rate == max(float(r) for r in args.rates.split(",")) \
-                else None
-        finally:
-            stop(server)
-        print(f"| trajectory_server | {rate:g} | {result['delivered']:.1f} | {before} "
-              f"(whole run) | {result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
-              f"{result['cpu']:.0f} |", flush=True)
+          "max us | p50 at the callback us | CPU % of a core |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    rates = [float(r) for r in args.rates.split(",")]
+    for rate in rates:
+        lat = None
+        for priority in (50, 0):
+            server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args",
+                                       "-p", f"rate_hz:={rate}", "-p",
+                                       f"thread_priority:={priority}"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                result = measure(node, "/trajectory_server/joint_setpoints", server, rate,
+                                 args.seconds)
+                state = node_state(node)
+                if rate == max(rates) and priority:
+                    lat = latency(node)
+            finally:
+                stop(server)
+            row(f"trajectory_server ({state.get('scheduling', '?')})", rate, result,
+                f"{state.get('missed_ticks', '?')} (whole run)")
         plain = subprocess.Popen([sys.executable, "-c", PLAIN_TIMER, str(rate)])
         try:
             result = measure(node, "/plain_timer/joint_setpoints", plain, rate, args.seconds)
         finally:
             stop(plain)
-        print(f"| plain rclpy timer | {rate:g} | {result['delivered']:.1f} | - | "
-              f"{result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
-              f"{result['cpu']:.0f} |", flush=True)
+        row("plain rclpy timer", rate, result, "-")
         if lat is not None and len(lat):
             print(f"\nlatency goal -> first setpoint of its plan at {rate:g} Hz over {len(lat)} "
-                  f"goals: median {np.median(lat) * 1e3:.2f} ms, max {lat.max() * 1e3:.2f} ms "
-                  f"(target <= {1e3 / rate + 1:.1f} ms)\n")
+                  f"goals from rest: median {np.median(lat) * 1e3:.2f} ms, max "
+                  f"{lat.max() * 1e3:.2f} ms (target <= {1e3 / rate + 1:.1f} ms)\n")
     node.destroy_node()
     rclpy.try_shutdown()
 
