@@ -230,17 +230,17 @@ def _limits(parameters, overrides, joints, stamps_ns, notes):
     return vmax, amax, float(tolerance), float(rate_hz)
 
 
-def _setpoint_arrays(messages):
+def _setpoint_arrays(table):
     """Stamps (K,) ns, log times (K,) ns, positions (K, J), velocities (K, J) or None, and
-    the joint names. Decoded in one go from the CDR bytes when every setpoint has the layout of
-    the first (the node's always do), else message by message."""
-    first = messages[0].message
+    the joint names, from a Table of setpoints. Decoded block by block from the CDR bytes when
+    every setpoint has the layout of the first (the node's always do), else message by
+    message."""
+    first = table.blocks[0].message(0).message
     joints = list(first.name)
-    log_times = np.fromiter((m.log_time for m in messages), np.int64, len(messages))
-    arrays = _same_layout_arrays(messages, first)
+    arrays = _same_layout_arrays(table.blocks, first)
     if arrays is None:
-        arrays = _decoded_arrays(messages, joints)
-    return (arrays[0], log_times, *arrays[1:], joints)
+        arrays = _decoded_arrays(table.messages(), joints)
+    return (arrays[0], table.log_time, *arrays[1:], joints)
 
 
 def _aligned(offset, size):
@@ -249,15 +249,15 @@ def _aligned(offset, size):
     return CDR_HEADER + -(-(offset - CDR_HEADER) // size) * size
 
 
-def _same_layout_arrays(messages, first):
+def _same_layout_arrays(blocks, first):
     """(stamps, positions, velocities or None) straight from the CDR bytes of JointStates, or
     None unless all are little-endian CDR of the first's size with its frame_id, names and
     sequence lengths (the padding between fields is not compared: rclpy leaves it
     uninitialised)."""
-    size, j = len(messages[0].data), len(first.name)
-    if messages[0].data[:2] != b"\x00\x01" or any(len(m.data) != size for m in messages):
+    reference = blocks[0].data[0]
+    if bytes(reference[:2]) != b"\x00\x01" or any(b.data.shape[1] != len(reference)
+                                                  for b in blocks):
         return None
-    raw = np.frombuffer(b"".join(m.data for m in messages), np.uint8).reshape(-1, size)
     spans, at = [], CDR_HEADER + 8  # after header.stamp
     for text in [first.header.frame_id, None, *first.name]:  # None: the names' count
         at = _aligned(at, 4)
@@ -265,7 +265,23 @@ def _same_layout_arrays(messages, first):
         spans.append(np.arange(at, end))
         at = end
     fixed = np.concatenate(spans)
-    if not (raw[:, fixed] == raw[0, fixed]).all():
+    sequences = []  # (offset of the count, count, offset of the doubles): position, velocity
+    for count in (len(first.name), len(first.velocity)):
+        at = _aligned(at, 4)
+        start = _aligned(at + 4, 8) if count else at + 4
+        sequences.append((at, count, start))
+        at = start + 8 * count
+    decoded = [_block_arrays(b.data, reference[fixed], fixed, sequences) for b in blocks]
+    if any(d is None for d in decoded):
+        return None
+    stamps, positions, velocities = (np.concatenate(column) for column in zip(*decoded))
+    return stamps, positions, velocities if len(first.velocity) == len(first.name) else None
+
+
+def _block_arrays(raw, reference, fixed, sequences):
+    """(stamps, positions, velocities) of one block of CDR rows, or None unless every row has
+    the `reference` bytes at the `fixed` offsets and the counts of `sequences`."""
+    if not (raw[:, fixed] == reference).all():
         return None
 
     def columns(start, count, dtype):
@@ -273,16 +289,13 @@ def _same_layout_arrays(messages, first):
             .view(dtype)
 
     arrays = []
-    for count in (j, len(first.velocity)):  # position, then velocity: count, then the doubles
-        at = _aligned(at, 4)
+    for at, count, start in sequences:
         if (columns(at, 1, "<u4") != count).any():
             return None
-        at = _aligned(at + 4, 8) if count else at + 4
-        arrays.append(columns(at, count, "<f8"))
-        at += 8 * count
+        arrays.append(columns(start, count, "<f8"))
     stamps = columns(4, 1, "<i4")[:, 0].astype(np.int64) * 1_000_000_000 + \
         columns(8, 1, "<u4")[:, 0]
-    return stamps, arrays[0], arrays[1] if len(first.velocity) == j else None
+    return stamps, *arrays
 
 
 def _decoded_arrays(messages, joints):
@@ -320,9 +333,9 @@ def check(path, overrides=None):
     cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
     or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0)."""
     overrides = dict(overrides or {})
-    recording = read_recording(path, topics=(SETPOINTS, STATUS, PLANS))
-    setpoints = recording.on(SETPOINTS)
-    if not setpoints:
+    recording = read_recording(path, topics=(STATUS, PLANS), tables=(SETPOINTS,))
+    setpoints = recording.tables[SETPOINTS]
+    if not len(setpoints):
         where = " before its first complete chunk" if recording.truncated else ""
         raise CheckError(f"{path}: no setpoints (a topic ending in {SETPOINTS}, "
                          f"sensor_msgs/msg/JointState) in the recording{where}")
@@ -331,7 +344,7 @@ def check(path, overrides=None):
     vmax, amax, goal_tolerance, rate_hz = _limits(recording.parameters, overrides, joints,
                                                   stamps, notes)
     origin = int(stamps[0])
-    report = Report(str(path), recording.truncated, setpoints[0].topic, joints, len(stamps),
+    report = Report(str(path), recording.truncated, setpoints.blocks[0].topic, joints, len(stamps),
                     (int(stamps[-1]) - origin) * 1e-9,
                     {"max_velocity": vmax.tolist(), "max_acceleration": amax.tolist(),
                      "goal_position_tolerance": goal_tolerance, "rate_hz": rate_hz},

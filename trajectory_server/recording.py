@@ -347,6 +347,9 @@ class _Topic(NamedTuple):
 
 # --- reading -----------------------------------------------------------------------------------
 
+import numpy as np  # noqa: E402  (only the reader needs it)
+
+
 class RecordedMessage:
     """One message as recorded: `topic`, `type` ('pkg/msg/Type'), `log_time` and
     `publish_time` (ns), `data` (CDR bytes) and `message`, decoded into the generated class on
@@ -370,15 +373,59 @@ class RecordedMessage:
         return self._message
 
 
+class Block(NamedTuple):
+    """Consecutive messages of one channel and one size, as columns: `log_time` and
+    `publish_time`, (n,) int64 ns, and `data`, (n, size) uint8, one message's CDR bytes a row."""
+    topic: str
+    type: str
+    message_class: type
+    log_time: np.ndarray
+    publish_time: np.ndarray
+    data: np.ndarray
+
+    def message(self, i):
+        """Row i as a RecordedMessage."""
+        return RecordedMessage(self.topic, self.type, int(self.log_time[i]),
+                               int(self.publish_time[i]), self.data[i].tobytes(),
+                               self.message_class)
+
+
+@dataclass
+class Table:
+    """The messages on the topics ending with one suffix, in file order, as Blocks."""
+    blocks: list = field(default_factory=list)
+
+    def __len__(self):
+        return sum(len(block.data) for block in self.blocks)
+
+    @property
+    def log_time(self):
+        """(K,) int64 ns."""
+        return self._column("log_time")
+
+    @property
+    def publish_time(self):
+        """(K,) int64 ns."""
+        return self._column("publish_time")
+
+    def messages(self):
+        """Every message as a RecordedMessage (one Python object each: slow for many)."""
+        return [block.message(i) for block in self.blocks for i in range(len(block.data))]
+
+    def _column(self, name):
+        return np.concatenate([np.empty(0, np.int64)] + [getattr(b, name) for b in self.blocks])
+
+
 @dataclass
 class Recording:
     path: pathlib.Path
     parameters: dict                 # the trajectory_server metadata as Python values
     topics: dict                     # topic -> 'pkg/msg/Type', every channel in the file
-    messages: list                   # RecordedMessage, in file order
+    messages: list                   # RecordedMessage, in file order (tabled topics left out)
     truncated: bool                  # the file ends before its footer (cut off, e.g. kill -9)
     profile: str = ""
     undecoded: dict = field(default_factory=dict)  # topic -> type of channels not decoded
+    tables: dict = field(default_factory=dict)     # suffix -> Table, for read_recording's tables
 
     def on(self, suffix):
         """The messages whose topic ends with `suffix` (e.g. '/joint_setpoints')."""
@@ -398,6 +445,10 @@ def message_class(name):
 
 _RECORD_HEAD = struct.Struct("<BQ")       # opcode, body length
 _MESSAGE_HEAD = struct.Struct("<HIQQ")    # channel id, sequence, log time, publish time
+_ROW_KEY = _RECORD_HEAD.size + 2          # opcode, length, channel id: one block's rows share it
+_LOG_TIME = _RECORD_HEAD.size + 6         # offsets into a message record
+_PUBLISH_TIME = _LOG_TIME + 8
+_DATA = _RECORD_HEAD.size + _MESSAGE_HEAD.size
 
 
 def _records(file, size):
@@ -415,65 +466,107 @@ def _records(file, size):
             return
 
 
-def _decompress(chunk):
-    if chunk.compression == "zstd":
-        data = zstandard.ZstdDecompressor().decompress(chunk.data,
-                                                       max_output_size=chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = chunk.data
-    else:
-        raise RecordingError(f"unsupported chunk compression {chunk.compression!r}")
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise RecordingError("chunk CRC mismatch")
-    return data
+def _run_length(rows):
+    """How many of the (n, stride) uint8 rows, from the first on, begin with the first's
+    opcode, length and channel id: after a message record of `stride` bytes, each of those is
+    the next record, a message of the same channel and size."""
+    keys, count, window = rows[:, :_ROW_KEY], 1, 64
+    while count < len(rows):
+        same = (keys[count:count + window] == keys[0]).all(axis=1)
+        if not same.all():
+            return count + int(np.argmin(same))
+        count, window = count + window, window * 4
+    return len(rows)
+
+
+def _times(rows, offset):
+    """The little-endian 8-byte times at `offset` in each row, as (n,) int64 ns."""
+    return np.ascontiguousarray(rows[:, offset:offset + 8]).view("<i8")[:, 0]
 
 
 _READERS = {Opcode.HEADER: Header.read, Opcode.SCHEMA: Schema.read, Opcode.CHANNEL: Channel.read,
             Opcode.METADATA: Metadata.read}
 
 
+class _Channel(NamedTuple):
+    topic: str
+    type: str
+    message_class: type
+    table: Table  # where its messages go, or None: to Recording.messages
+
+
 class _Reader:
     """Adds the contents of MCAP records to a Recording; `topics`: suffixes to keep (None:
-    all)."""
+    all); the recording's tables: suffixes to read into Tables."""
 
     def __init__(self, recording, topics):
         self.recording = recording
         self.topics = None if topics is None else tuple(topics)
         self.schemas = {}   # id -> Schema
-        self.channels = {}  # id -> (topic, type name, class), or None for a channel left out
+        self.channels = {}  # id -> _Channel, or None for a channel left out
+        self.zstd = zstandard.ZstdDecompressor()
 
     def record(self, opcode, body):
         if opcode == Opcode.CHUNK:
-            self.chunk(_decompress(Chunk.read(ReadDataStream(io.BytesIO(body)))))
-        elif opcode == Opcode.MESSAGE:
-            self.message(body, 0, len(body))
+            self.chunk(self.decompress(Chunk.read(ReadDataStream(io.BytesIO(body)))))
+        elif opcode == Opcode.MESSAGE:  # outside a chunk: read as a chunk of this one record
+            self.chunk(_RECORD_HEAD.pack(opcode, len(body)) + body)
         elif opcode in _READERS:
             self.collect(_READERS[opcode](ReadDataStream(io.BytesIO(body))))
+
+    def decompress(self, chunk):
+        if chunk.compression == "zstd":
+            data = self.zstd.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        elif chunk.compression == "lz4":
+            data = lz4.frame.decompress(chunk.data)
+        elif chunk.compression == "":
+            data = chunk.data
+        else:
+            raise RecordingError(f"unsupported chunk compression {chunk.compression!r}")
+        if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+            raise RecordingError("chunk CRC mismatch")
+        return data
 
     def chunk(self, data):
         """The records of a decompressed chunk (messages parsed in place, for speed)."""
         position, end = 0, len(data)
         while position < end:
             opcode, length = _RECORD_HEAD.unpack_from(data, position)
-            position += _RECORD_HEAD.size
+            stop = position + _RECORD_HEAD.size + length
+            if stop > end:
+                raise RecordingError(f"a record (opcode {opcode:#04x}) at byte {position} of "
+                                     f"its chunk runs past the chunk's end")
             if opcode == Opcode.MESSAGE:
-                self.message(data, position, position + length)
+                stop = self.message(data, position, stop)
             else:
-                self.record(opcode, data[position:position + length])
-            position += length
+                self.record(opcode, data[position + _RECORD_HEAD.size:stop])
+            position = stop
 
-    def message(self, data, start, end):
-        channel_id, _, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, start)
+    def message(self, data, position, stop):
+        """Read the message record from `position` to `stop` and, on a tabled channel, the
+        records after it of the same channel and size, as one Block; where the next record
+        begins."""
+        channel_id, _, log_time, publish_time = _MESSAGE_HEAD.unpack_from(
+            data, position + _RECORD_HEAD.size)
         if channel_id not in self.channels:
             raise RecordingError(f"a message on channel {channel_id}, which no channel record "
                                  f"defines")
         channel = self.channels[channel_id]
-        if channel is not None:
+        if channel is None:
+            return stop
+        if channel.table is None:
             self.recording.messages.append(RecordedMessage(
-                channel[0], channel[1], log_time, publish_time,
-                data[start + _MESSAGE_HEAD.size:end], channel[2]))
+                channel.topic, channel.type, log_time, publish_time,
+                data[position + _DATA:stop], channel.message_class))
+            return stop
+        stride = stop - position
+        rows = np.frombuffer(data, np.uint8, (len(data) - position) // stride * stride,
+                             position).reshape(-1, stride)
+        rows = rows[:_run_length(rows)]
+        channel.table.blocks.append(Block(
+            channel.topic, channel.type, channel.message_class, _times(rows, _LOG_TIME),
+            _times(rows, _PUBLISH_TIME), rows[:, _DATA:]))
+        return position + rows.size
 
     def collect(self, record):
         """Add a header, schema, channel or metadata record."""
@@ -489,22 +582,27 @@ class _Reader:
             cls = message_class(name) if record.message_encoding == "cdr" else None
             if cls is None:
                 recording.undecoded[record.topic] = name
-            wanted = self.topics is None or record.topic.endswith(self.topics)
-            self.channels[record.id] = (record.topic, name, cls) if cls and wanted else None
+            table = next((table for suffix, table in recording.tables.items()
+                          if record.topic.endswith(suffix)), None)
+            wanted = (table is not None or self.topics is None
+                      or record.topic.endswith(self.topics))
+            self.channels[record.id] = _Channel(record.topic, name, cls, table) \
+                if cls and wanted else None
         elif isinstance(record, Metadata) and record.name == METADATA_NAME:
             recording.parameters = {key: yaml.safe_load(text)
                                     for key, text in record.metadata.items()}
 
 
-def read_recording(path, topics=None):
+def read_recording(path, topics=None, tables=()):
     """Read a recording front to back (no index needed), up to its last complete record.
 
     `topics`: topic suffixes to keep messages of (None: all). Each RecordedMessage decodes into
     its generated message class on first use of `.message`; channels whose type is not
-    installed, or not CDR, are listed in `undecoded` and their messages left out. `truncated` is
-    set when the file ends before its footer (as after kill -9: everything up to the last
-    complete chunk is read). Raises RecordingError for a file that is not MCAP, or a record
-    that is complete but does not parse (a damaged file).
+    installed, or not CDR, are listed in `undecoded` and their messages left out. `tables`:
+    topic suffixes whose messages are read as columns, into `tables[suffix]` (a Table), instead
+    of into `messages`. `truncated` is set when the file ends before its footer (as after
+    kill -9: everything up to the last complete chunk is read). Raises RecordingError for a file
+    that is not MCAP, or a record that is complete but does not parse (a damaged file).
     """
     path = pathlib.Path(path)
     with open(path, "rb") as file:
@@ -512,7 +610,8 @@ def read_recording(path, topics=None):
         if file.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise RecordingError(f"{path}: not an MCAP file (it does not start with the MCAP "
                                  f"magic bytes)")
-        recording = Recording(path, {}, {}, [], truncated=True)
+        recording = Recording(path, {}, {}, [], truncated=True,
+                              tables={suffix: Table() for suffix in tables})
         reader = _Reader(recording, topics)
         footer = False
         for opcode, body in _records(file, size):
