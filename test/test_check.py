@@ -15,9 +15,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from trajectory_server.check import check, main
+from trajectory_server.check import SETPOINTS, _setpoint_arrays, check, main
 from trajectory_server.interpolation import plan, stop
-from trajectory_server.recording import Recorder
+from trajectory_server.recording import Recorder, read_recording
 
 NODE = "/cell/arm"  # a namespaced node: topics are matched by suffix
 JOINTS = ["j1", "j2", "j3"]
@@ -321,3 +321,23 @@ def test_per_joint_overrides(clean, capsys):
     assert "velocity (recorded)" in capsys.readouterr().out
     assert main([str(clean), "--max-velocity", "1,2"]) == 2
     assert "3 joints" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("frame_id", ["", "base_link"])
+def test_setpoint_arrays_are_the_values_written(tmp_path, frame_id):
+    """Block by block (statuses and plans split the setpoints into many blocks), and message
+    by message when setpoint 40 has another layout."""
+    run = clean_run()
+    written = [run.events[i] for i in run.setpoint_events()]
+    written[40][1].header.frame_id = frame_id
+    table = read_recording(run.write(tmp_path / "run.mcap"), tables=(SETPOINTS,)) \
+        .tables[SETPOINTS]
+    assert len(table.blocks) > 10
+    assert len({block.data.shape[1] for block in table.blocks}) == (2 if frame_id else 1)
+    stamps, log_times, q, qd, joints = _setpoint_arrays(table)
+    assert joints == JOINTS
+    assert stamps.tolist() == [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                               for _, m, _ in written]
+    assert log_times.tolist() == [log for _, _, log in written]
+    assert q.tolist() == [list(m.position) for _, m, _ in written]
+    assert qd.tolist() == [list(m.velocity) for _, m, _ in written]

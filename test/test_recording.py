@@ -394,3 +394,117 @@ def test_write_never_blocks_on_a_slow_disk(tmp_path, monkeypatch):
     recorder.close()
     assert spent < 0.5  # 1000 * 50 ms = 50 s if write() waited for the writer
     assert len(read_recording(recorder.path).messages) == 1000
+
+
+def written_setpoints(written, suffix="/joint_setpoints"):
+    return [(topic, log, publish) for topic, _, log, publish in written if topic.endswith(suffix)]
+
+
+def table_rows(table):
+    """(topic, log time, publish time, bytes) of each row of a Table, from its blocks."""
+    return [(block.topic, int(log), int(publish), row.tobytes())
+            for block in table.blocks
+            for log, publish, row in zip(block.log_time, block.publish_time, block.data)]
+
+
+def as_rows(messages):
+    return [(m.topic, m.log_time, m.publish_time, m.data) for m in messages]
+
+
+def interleaved(path):
+    """3 s at 100 Hz of setpoints on /ts, a status after every 7th, a setpoint on a second
+    node's /other/joint_setpoints after every 11th, and from setpoint 150 on a longer
+    frame_id (a new size); returns the path and what was written."""
+    written = []
+    with Recorder(path, PARAMETERS) as recorder:
+        for topic, (msg_type, qos) in TOPICS.items():
+            recorder.add_topic(topic, msg_type, qos)
+        recorder.add_topic("/other/joint_setpoints", JointState, RELIABLE)
+        for k in range(300):
+            msg = setpoint(k)
+            if k >= 150:
+                msg.header.frame_id = "base_link"  # 8 bytes more, after alignment
+            log = T0 + k * 10_000_000
+            written.append(("/ts/joint_setpoints", msg, log + 7_000, log + 5_000))
+            if k % 7 == 0:
+                written.append(("/ts/status", status(), log + 8_000, log + 6_000))
+            if k % 11 == 0:
+                written.append(("/other/joint_setpoints", setpoint(-k), log + 9_000, log + 1))
+        for item in written:
+            recorder.write(*item)
+    return recorder.path, written
+
+
+def test_table_holds_what_the_messages_hold(tmp_path):
+    path, written = interleaved(tmp_path / "mixed.mcap")
+    plain = read_recording(path)
+    tabled = read_recording(path, tables=("/joint_setpoints",))
+    table = tabled.tables["/joint_setpoints"]
+    assert table_rows(table) == as_rows(plain.on("/joint_setpoints"))
+    assert [row[:3] for row in table_rows(table)] == written_setpoints(written)
+    assert table.log_time.tolist() == [log for _, log, _ in written_setpoints(written)]
+    assert table.publish_time.tolist() == [p for _, _, p in written_setpoints(written)]
+    assert table.log_time.dtype == table.publish_time.dtype == np.int64
+    assert len(table) == 300 + 28
+    assert as_rows(tabled.messages) == as_rows(plain.on("/status"))  # the rest as before
+    assert not tabled.on("/joint_setpoints")
+    # blocks: one channel and one size each, split at chunks, statuses and the size change
+    chunks = len(chunk_indexes(path.read_bytes()))
+    kinds = {(block.topic, block.data.shape[1]) for block in table.blocks}
+    assert len(kinds) == 3  # /ts without frame_id, /ts with it, /other
+    assert len(table.blocks) >= chunks + 300 // 7
+    for block in table.blocks:
+        assert block.data.ndim == 2 and len(block.log_time) == len(block.data)
+    decoded = [m.message for m in table.messages()]
+    expected = [msg for topic, msg, _, _ in written if topic.endswith("/joint_setpoints")]
+    assert all(same_joint_state(a, b) and a.header.frame_id == b.header.frame_id
+               for a, b in zip(decoded, expected, strict=True))
+
+
+def test_table_of_a_cut_file_reads_to_its_last_complete_chunk(tmp_path):
+    path, written = interleaved(tmp_path / "long.mcap")
+    data = path.read_bytes()
+    chunks = chunk_indexes(data)
+    middle = chunks[len(chunks) // 2]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:middle.chunk_start_offset + middle.chunk_length // 2])
+    recording = read_recording(cut, tables=("/joint_setpoints",))
+    assert recording.truncated and recording.parameters["robot"] == "panda"
+    end = chunks[len(chunks) // 2 - 1].message_end_time
+    expected = [row for row in written_setpoints(written) if row[1] <= end]
+    assert 0 < len(expected) < 300
+    assert [row[:3] for row in table_rows(recording.tables["/joint_setpoints"])] == expected
+
+
+def test_messages_outside_chunks_go_to_the_table(tmp_path):
+    """An unchunked file (not what the Recorder writes, but valid MCAP)."""
+    from mcap.writer import Writer
+    from trajectory_server.recording import message_definition, serialize
+    path = tmp_path / "flat.mcap"
+    with open(path, "wb") as stream:
+        writer = Writer(stream, use_chunking=False)
+        writer.start(profile="ros2")
+        schema = writer.register_schema("sensor_msgs/msg/JointState", "ros2msg",
+                                        message_definition(JointState).encode())
+        channel = writer.register_channel("/ts/joint_setpoints", "cdr", schema)
+        for k in range(5):
+            writer.add_message(channel, T0 + k, serialize(setpoint(k)), T0 - k)
+        writer.finish()
+    table = read_recording(path, tables=("/joint_setpoints",)).tables["/joint_setpoints"]
+    assert table_rows(table) == as_rows(read_recording(path).messages)
+    assert table.log_time.tolist() == [T0 + k for k in range(5)]
+    assert table.publish_time.tolist() == [T0 - k for k in range(5)]
+
+
+def test_damaged_chunk_raises_with_its_offset(recorded, tmp_path):
+    path, _ = recorded
+    data = bytearray(path.read_bytes())
+    chunk = chunk_indexes(bytes(data))[1]
+    at = chunk.chunk_start_offset + chunk.chunk_length // 2
+    data[at] ^= 0xFF
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    for tables in ((), ("/joint_setpoints",)):
+        with pytest.raises(RecordingError, match=f"damaged record .* at byte "
+                                                 f"{chunk.chunk_start_offset}:"):
+            read_recording(damaged, tables=tables)
