@@ -15,6 +15,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+import trajectory_server.check as check_module
 from trajectory_server.check import SETPOINTS, _setpoint_arrays, check, main
 from trajectory_server.interpolation import plan, stop
 from trajectory_server.recording import Recorder, read_recording
@@ -341,3 +342,23 @@ def test_setpoint_arrays_are_the_values_written(tmp_path, frame_id):
     assert log_times.tolist() == [log for _, _, log in written]
     assert q.tolist() == [list(m.position) for _, m, _ in written]
     assert qd.tolist() == [list(m.velocity) for _, m, _ in written]
+
+
+def test_segments_give_the_report_of_one_pass(tmp_path, monkeypatch):
+    """The motion checks run MOTION_SEGMENT pairs at a time: counts, the worst sample, peaks
+    and notes come out as over all pairs at once, whatever the segment size."""
+    run = clean_run()
+    indices = run.setpoint_events()
+    for k, joint, jump in ((10, 1, 0.05), (11, 0, 0.02), (200, 2, 0.08), (201, 2, 0.08)):
+        run.events[indices[k]][1].position[joint] += jump
+    run.events[indices[12]], run.events[indices[13]] = run.events[indices[13]], \
+        run.events[indices[12]]
+    run.goal(START, method="linear")
+    path = run.write(tmp_path / "faults.mcap")
+    one_pass = check(path, {"max_acceleration": 9.0}).to_dict()
+    assert {c["name"] for c in one_pass["checks"] if not c["passed"]} >= {
+        "position continuity", "velocity (position differences)",
+        "acceleration (velocity differences)", "acceleration (position differences)"}
+    for size in (1, 2, 3, 7, 50):
+        monkeypatch.setattr(check_module, "MOTION_SEGMENT", size)
+        assert check(path, {"max_acceleration": 9.0}).to_dict() == one_pass

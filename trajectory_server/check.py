@@ -54,6 +54,9 @@ STATUS_GRACE = 0.5
 DEFAULT_GOAL_TOLERANCE = 1e-3
 """rad: the node's default goal_position_tolerance, used if the recording has none."""
 FINAL_EVENTS = ("succeeded", "preempted", "canceled")
+MOTION_SEGMENT = 32768
+"""Setpoint pairs per pass of the motion checks: few enough for the temporaries to stay in the
+CPU cache (over all pairs at once, page faults and memory traffic took most of the time)."""
 
 
 class CheckError(ValueError):
@@ -319,15 +322,6 @@ def _decoded_arrays(messages, joints):
     return stamps, positions, velocities if has_velocity else None
 
 
-def _worst(excess, stamps_ns, joints, origin_ns, what):
-    """'N samples; worst: joint at t = .. s, value vs limit' for a (K', J) excess array (value
-    minus allowed, > 0 is a violation) whose rows start at stamps_ns."""
-    bad = excess > 0
-    i, j = np.unravel_index(np.argmax(excess), excess.shape)
-    return (f"{int(bad.sum())} samples over; worst {joints[j]} at t = "
-            f"{(stamps_ns[i] - origin_ns) * 1e-9:.4f} s, {what(i, j)}")
-
-
 def check(path, overrides=None):
     """Check one recording; a Report. Raises RecordingError or CheckError for a file that
     cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
@@ -413,67 +407,110 @@ def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
 
 
 def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
-    """Position continuity, velocity and acceleration checks; per-joint peaks."""
+    """Position continuity, velocity and acceleration checks; per-joint peaks. Evaluated
+    MOTION_SEGMENT pairs of setpoints at a time."""
     joints, origin = report.joints, int(stamps[0])
     vlim = vmax * (1 + RELATIVE_TOLERANCE)
     alim = amax * (1 + RELATIVE_TOLERANCE)
-    rows = np.flatnonzero(increasing)                   # pairs (i, i+1) with time between
-    dt = (stamps[rows + 1] - stamps[rows])[:, None] * 1e-9
-    step = np.abs(q[rows + 1] - q[rows])
-    start = stamps[rows]
-    nan = np.full(len(joints), np.nan)
-
-    excess = step - (vmax * dt + POSITION_TOLERANCE)
-    report.checks.append(_limit_check(
-        "position continuity", excess, start, joints, origin,
-        lambda i, j: f"step {step[i, j]:.6g} rad > max_velocity * dt + {POSITION_TOLERANCE:g} "
-                     f"= {vmax[j] * dt[i, 0] + POSITION_TOLERANCE:.6g} rad"))
-
-    peaks = {}
+    continuity, recorded, speeds, accelerations, curvatures = (_Limit(name) for name in (
+        "position continuity", "velocity (recorded)", "velocity (position differences)",
+        "acceleration (velocity differences)", "acceleration (position differences)"))
     if qd is not None:
-        excess = np.abs(qd) - vlim
-        report.checks.append(_limit_check(
-            "velocity (recorded)", excess, stamps, joints, origin,
-            lambda i, j: f"{abs(qd[i, j]):.6g} rad/s > {vmax[j]:.6g}"))
-        peaks["velocity"] = np.abs(qd).max(axis=0)
-    speed = step / dt
-    excess = speed - (vlim + 2 * ROUNDING / dt)
-    report.checks.append(_limit_check(
-        "velocity (position differences)", excess, start, joints, origin,
-        lambda i, j: f"{speed[i, j]:.6g} rad/s > {vmax[j]:.6g}"))
-    peaks["position_velocity"] = speed.max(axis=0) if speed.size else nan
+        for a in range(0, len(qd), MOTION_SEGMENT):
+            v = np.abs(qd[a:a + MOTION_SEGMENT])
+            recorded.add(v - vlim, stamps[a:a + MOTION_SEGMENT],
+                         lambda i, j: f"{v[i, j]:.6g} rad/s > {vmax[j]:.6g}", v)
 
+    every = np.flatnonzero(increasing)  # pairs (i, i+1) with time between
+    own = slice(MOTION_SEGMENT)         # a segment's own pairs, without the next one
+    for a in range(0, len(every), MOTION_SEGMENT):
+        rows = every[a:a + MOTION_SEGMENT + 1]  # and the next pair, for second differences
+        dt = (stamps[rows + 1] - stamps[rows])[:, None] * 1e-9
+        difference = q[rows + 1] - q[rows]
+        start = stamps[rows]
+        step, pair_dt, pair_start = np.abs(difference[own]), dt[own], start[own]
+        continuity.add(
+            step - (vmax * pair_dt + POSITION_TOLERANCE), pair_start,
+            lambda i, j: f"step {step[i, j]:.6g} rad > max_velocity * dt + "
+                         f"{POSITION_TOLERANCE:g} = "
+                         f"{vmax[j] * pair_dt[i, 0] + POSITION_TOLERANCE:.6g} rad")
+        speed = step / pair_dt
+        speeds.add(speed - (vlim + 2 * ROUNDING / pair_dt), pair_start,
+                   lambda i, j: f"{speed[i, j]:.6g} rad/s > {vmax[j]:.6g}", speed)
+        if qd is not None:
+            keep = ~_inside(pair_start, stamps[rows[own] + 1], linear)
+            acceleration = np.abs(qd[rows[own] + 1] - qd[rows[own]]) / pair_dt
+            kept = acceleration[keep]
+            accelerations.add(
+                (acceleration - (alim + 2 * ROUNDING / pair_dt))[keep], pair_start[keep],
+                lambda i, j: f"{kept[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", kept)
+
+        # second divided differences over consecutive pairs (i-1, i), (i, i+1)
+        first = np.flatnonzero(np.diff(rows) == 1)
+        second = first + 1
+        slope = difference / dt
+        dt0, dt1 = dt[first], dt[second]
+        curvature = np.abs(2 * (slope[second] - slope[first]) / (dt0 + dt1))
+        keep = ~_inside(start[first], stamps[rows[second] + 1], linear)
+        bent = curvature[keep]
+        curvatures.add((curvature - (alim + 4 * ROUNDING / (dt0 * dt1)))[keep],
+                       stamps[rows[second]][keep],
+                       lambda i, j: f"{bent[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", bent)
+
+    nan = np.full(len(joints), np.nan)
+    peaks = {}
+    report.checks.append(continuity.check(joints, origin))
+    if qd is not None:
+        report.checks.append(recorded.check(joints, origin))
+        peaks["velocity"] = recorded.peak
+    report.checks.append(speeds.check(joints, origin))
+    peaks["position_velocity"] = speeds.peak
     if qd is None:
         report.notes.append("the setpoints carry no velocities: the recorded-velocity checks "
                             "are skipped")
         peaks["velocity"] = peaks["velocity_acceleration"] = nan
     else:
-        keep = ~_inside(start, stamps[rows + 1], linear)
-        acceleration = np.abs(qd[rows + 1] - qd[rows]) / dt
-        excess = (acceleration - (alim + 2 * ROUNDING / dt))[keep]
-        report.checks.append(_limit_check(
-            "acceleration (velocity differences)", excess, start[keep], joints, origin,
-            lambda i, j: f"{acceleration[keep][i, j]:.6g} rad/s^2 > {amax[j]:.6g}"))
-        peaks["velocity_acceleration"] = (acceleration[keep].max(axis=0) if keep.any()
-                                          else nan)
-
-    # second divided differences over consecutive pairs (i-1, i), (i, i+1)
-    pairs = np.flatnonzero(np.diff(rows) == 1)
-    first, second = pairs, pairs + 1
-    slope = (q[rows + 1] - q[rows]) / dt
-    dt0, dt1 = dt[first], dt[second]
-    curvature = np.abs(2 * (slope[second] - slope[first]) / (dt0 + dt1))
-    keep = ~_inside(start[first], stamps[rows[second] + 1], linear)
-    excess = (curvature - (alim + 4 * ROUNDING / (dt0 * dt1)))[keep]
-    middle = stamps[rows[second]][keep]
-    report.checks.append(_limit_check(
-        "acceleration (position differences)", excess, middle, joints, origin,
-        lambda i, j: f"{curvature[keep][i, j]:.6g} rad/s^2 > {amax[j]:.6g}"))
-    peaks["position_acceleration"] = curvature[keep].max(axis=0) if keep.any() else nan
+        report.checks.append(accelerations.check(joints, origin))
+        peaks["velocity_acceleration"] = accelerations.peak
+    report.checks.append(curvatures.check(joints, origin))
+    peaks["position_acceleration"] = curvatures.peak
     if linear:
         report.notes.append(f"acceleration not checked inside {len(linear)} linear goal(s): "
                             f"their velocity jumps at the knots by design")
-    report.peaks = {k: np.asarray(v, dtype=float).tolist() for k, v in peaks.items()}
+    report.peaks = {k: np.asarray(nan if v is None else v, dtype=float).tolist()
+                    for k, v in peaks.items()}
+
+
+class _Limit:
+    """One limit check and the per-joint peak of its values, gathered segment by segment with
+    the result of one pass over all rows (the first worst row wins; a nan maximum passes, as
+    np.max propagates it)."""
+
+    def __init__(self, name):
+        self.name, self.top, self.over, self.worst, self.peak = name, None, 0, None, None
+
+    def add(self, excess, stamps, what, values=None):
+        """`excess` (n, J): value minus allowed, > 0 a violation, for rows stamped `stamps`
+        (ns); what(i, j): the text of the violation at row i; `values` (n, J): the peak's."""
+        if values is not None and len(values):
+            peak = values.max(axis=0)
+            self.peak = peak if self.peak is None else np.maximum(self.peak, peak)
+        if not excess.size:
+            return
+        top = excess.max()
+        self.top = top if self.top is None else np.maximum(self.top, top)
+        if top > 0:
+            self.over += int((excess > 0).sum())
+            if self.worst is None or top > self.worst[0]:
+                i, j = np.unravel_index(np.argmax(excess), excess.shape)
+                self.worst = (top, j, stamps[i], what(i, j))
+
+    def check(self, joints, origin_ns):
+        if self.top is None or not self.top > 0:
+            return Check(self.name, True, "")
+        _, j, stamp, text = self.worst
+        return Check(self.name, False, f"{self.over} samples over; worst {joints[j]} at t = "
+                                       f"{(stamp - origin_ns) * 1e-9:.4f} s, {text}")
 
 
 def _inside(begin_ns, end_ns, windows):
@@ -482,12 +519,6 @@ def _inside(begin_ns, end_ns, windows):
     for start, end in windows:
         hit |= (end_ns >= start) & (begin_ns <= end)
     return hit
-
-
-def _limit_check(name, excess, stamps, joints, origin, what):
-    if excess.size and excess.max() > 0:
-        return Check(name, False, _worst(excess, stamps, joints, origin, what))
-    return Check(name, True, "")
 
 
 def _status_values(msg):
