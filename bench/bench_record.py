@@ -1,7 +1,7 @@
 """Benchmark of recording: the stream at 1000 Hz for 10 s with recording off and on (in the same
 run), the bytes per setpoint, and how long `check` takes on a synthetic 1-hour recording.
 
-    .venv/bin/python bench/bench_record.py [--seconds 10] [--hours 1]
+    .venv/bin/python bench/bench_record.py [--seconds 10] [--hours 1] [--check-only]
 
 Targets (issue 5): missed ticks and period error with recording on <= 1.1x of off; check under
 10 s per hour of 1 kHz setpoints.
@@ -67,20 +67,45 @@ def synthetic_hour(path, hours):
     return count
 
 
+def time_check(hours):
+    """Print how long `check` takes on a synthetic recording of `hours` (its writing not timed)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hour.mcap"
+        began = time.monotonic()
+        count = synthetic_hour(path, hours)
+        written = time.monotonic() - began
+        began = time.monotonic()
+        report = check(path)
+        took = time.monotonic() - began
+        print(f"check on a synthetic {hours:g} h recording ({count} setpoints, "
+              f"{os.path.getsize(path) / 1e6:.0f} MB, written in {written:.0f} s): {took:.1f} s "
+              f"({took / hours:.1f} s per hour; target < 10), verdict "
+              f"{'PASS' if report.passed else 'FAIL'}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--hours", type=float, default=1.0)
+    parser.add_argument("--check-only", action="store_true",
+                        help="only time check on the synthetic recording (no stream runs)")
     args = parser.parse_args()
+    if not args.check_only:
+        time_stream(args.seconds)
+    time_check(args.hours)
+
+
+def time_stream(seconds):
+    """Print the stream at RATE with recording off and on, and the bytes per setpoint."""
     rclpy.init()
     node = rclpy.create_node("bench_record")
     with tempfile.TemporaryDirectory() as tmp:
-        off = stream(node, args.seconds)
-        on = stream(node, args.seconds, Path(tmp) / "run.mcap")
+        off = stream(node, seconds)
+        on = stream(node, seconds, Path(tmp) / "run.mcap")
         recording = read_recording(Path(tmp) / "run.mcap")
         setpoints = len(recording.on("/joint_setpoints"))
         size = os.path.getsize(Path(tmp) / "run.mcap")
-        print(f"# bench_record: {RATE:g} Hz, {args.seconds:g} s each, {os.cpu_count()} cores")
+        print(f"# bench_record: {RATE:g} Hz, {seconds:g} s each, {os.cpu_count()} cores")
         print("| recording | delivered /s | missed ticks | period error p50 us | p99 us | max us |"
               " CPU % |")
         print("|---|---|---|---|---|---|---|")
@@ -91,17 +116,6 @@ def main():
               f"period error p50 {on['p50'] / off['p50']:.2f}, p99 {on['p99'] / off['p99']:.2f}")
         print(f"bytes per setpoint: {size / max(setpoints, 1):.1f} ({size} bytes, {setpoints} "
               f"setpoints and {len(recording.messages) - setpoints} other messages)")
-        path = Path(tmp) / "hour.mcap"
-        began = time.monotonic()
-        count = synthetic_hour(path, args.hours)
-        written = time.monotonic() - began
-        began = time.monotonic()
-        report = check(path)
-        took = time.monotonic() - began
-        print(f"check on a synthetic {args.hours:g} h recording ({count} setpoints, "
-              f"{os.path.getsize(path) / 1e6:.0f} MB, written in {written:.0f} s): {took:.1f} s "
-              f"({took / args.hours:.1f} s per hour; target < 10), verdict "
-              f"{'PASS' if report.passed else 'FAIL'}")
     node.destroy_node()
     rclpy.try_shutdown()
 
