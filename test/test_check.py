@@ -5,6 +5,7 @@ fault is caught and named."""
 
 import io
 import json
+import math
 
 import numpy as np
 import pytest
@@ -211,6 +212,16 @@ def test_position_jump(tmp_path, capsys):
     failed, out = failed_checks(run.write(tmp_path / "jump.mcap"), capsys)
     assert "position continuity" in failed
     assert "j2" in out
+
+
+@pytest.mark.parametrize("field, value", [("position", math.nan), ("velocity", math.inf)])
+def test_a_value_that_is_not_finite(tmp_path, capsys, field, value):
+    run = clean_run()
+    _, msg, _ = run.events[run.setpoint_events()[10]]
+    getattr(msg, field)[2] = value
+    failed, out = failed_checks(run.write(tmp_path / "nan.mcap"), capsys)
+    assert "setpoint values finite" in failed
+    assert "j3" in out and "1 setpoints with NaN or Inf" in out
 
 
 def test_velocity_breach(tmp_path, capsys):

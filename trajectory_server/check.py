@@ -350,6 +350,7 @@ def check(path, overrides=None):
         detail = (f"{int((~increasing).sum())} out of order or repeated; the first is setpoint "
                   f"{first_bad}, t = {(stamps[first_bad] - origin) * 1e-9:.4f} s")
     report.checks.append(Check("setpoint stamps strictly increasing", not detail, detail))
+    report.checks.append(_finite_check(stamps, q, qd, joints, origin))
 
     report.rate = _rate(stamps, log_times, rate_hz, increasing, report,
                         int(overrides.get("max_missed_ticks", 0)))
@@ -357,6 +358,19 @@ def check(path, overrides=None):
     _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report)
     report.checks.append(goals)
     return report
+
+
+def _finite_check(stamps, q, qd, joints, origin):
+    """NaN or Inf in a recorded position or velocity is a violation (the limit checks alone
+    would let it pass: a comparison with NaN is false)."""
+    bad = ~np.isfinite(q) if qd is None else ~(np.isfinite(q) & np.isfinite(qd))
+    detail = ""
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        detail = (f"{int(bad.any(axis=1).sum())} setpoints with NaN or Inf; the first is "
+                  f"{joints[j]} at t = {(stamps[i] - origin) * 1e-9:.4f} s (position "
+                  f"{q[i, j]}, velocity {'-' if qd is None else qd[i, j]})")
+    return Check("setpoint values finite", not detail, detail)
 
 
 def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
@@ -483,8 +497,8 @@ def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
 
 class _Limit:
     """One limit check and the per-joint peak of its values, gathered segment by segment with
-    the result of one pass over all rows (the first worst row wins; a nan maximum passes, as
-    np.max propagates it)."""
+    the result of one pass over all rows (the first worst row wins; a NaN passes here, and fails
+    the separate "setpoint values finite" check)."""
 
     def __init__(self, name):
         self.name, self.top, self.over, self.worst, self.peak = name, None, 0, None, None

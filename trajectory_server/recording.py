@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import lz4.frame
+import numpy as np
 import yaml
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -346,8 +347,6 @@ class _Topic(NamedTuple):
 
 
 # --- reading -----------------------------------------------------------------------------------
-
-import numpy as np  # noqa: E402  (only the reader needs it)
 
 
 class RecordedMessage:
