@@ -1,7 +1,7 @@
-"""Benchmark of recording: the stream at 1000 Hz for 10 s with recording off and on (in the same
-run), the bytes per setpoint, and how long `check` takes on a synthetic 1-hour recording.
+"""Benchmark of recording: the stream at 1000 Hz with recording off and on (alternating, in the
+same run), the bytes per setpoint, and how long `check` takes on a synthetic 1-hour recording.
 
-    .venv/bin/python bench/bench_record.py [--seconds 10] [--hours 1] [--check-only]
+    .venv/bin/python bench/bench_record.py [--seconds 10] [--rounds 3] [--hours 1] [--check-only]
 
 Targets (issue 5): missed ticks and period error with recording on <= 1.1x of off; check under
 10 s per hour of 1 kHz setpoints.
@@ -86,36 +86,53 @@ def time_check(hours):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--hours", type=float, default=1.0)
     parser.add_argument("--check-only", action="store_true",
                         help="only time check on the synthetic recording (no stream runs)")
     args = parser.parse_args()
     if not args.check_only:
-        time_stream(args.seconds)
+        time_stream(args.seconds, args.rounds)
     time_check(args.hours)
 
 
-def time_stream(seconds):
-    """Print the stream at RATE with recording off and on, and the bytes per setpoint."""
+def time_stream(seconds, rounds):
+    """Print the stream at RATE with recording off and on, alternating for `rounds` rounds (a
+    single pair varies by 2x on a shared VM), the ratios of the totals, and the bytes per
+    setpoint."""
     rclpy.init()
     node = rclpy.create_node("bench_record")
+    runs = {"off": [], "on": []}
+    print(f"# bench_record: {RATE:g} Hz, {seconds:g} s per run, {rounds} rounds of off then on, "
+          f"{os.cpu_count()} cores")
+    print("| round | recording | delivered /s | missed ticks | period error p50 us | p99 us | "
+          "max us | CPU % |")
+    print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
-        off = stream(node, seconds)
-        on = stream(node, seconds, Path(tmp) / "run.mcap")
-        recording = read_recording(Path(tmp) / "run.mcap")
+        for n in range(1, rounds + 1):
+            for name in runs:
+                path = Path(tmp) / f"run{n}.mcap" if name == "on" else None
+                r = stream(node, seconds, path)
+                runs[name].append(r)
+                print(f"| {n} | {name} | {r['delivered']:.1f} | {r['missed']} | {r['p50']:.1f} |"
+                      f" {r['p99']:.0f} | {r['max']:.0f} | {r['cpu']:.0f} |", flush=True)
+        recording = read_recording(path)
         setpoints = len(recording.on("/joint_setpoints"))
-        size = os.path.getsize(Path(tmp) / "run.mcap")
-        print(f"# bench_record: {RATE:g} Hz, {seconds:g} s each, {os.cpu_count()} cores")
-        print("| recording | delivered /s | missed ticks | period error p50 us | p99 us | max us |"
-              " CPU % |")
-        print("|---|---|---|---|---|---|---|")
-        for name, r in (("off", off), ("on", on)):
-            print(f"| {name} | {r['delivered']:.1f} | {r['missed']} | {r['p50']:.1f} | "
-                  f"{r['p99']:.0f} | {r['max']:.0f} | {r['cpu']:.0f} |")
-        print(f"\nratios on/off: missed ticks {on['missed'] / max(off['missed'], 1):.2f}, "
-              f"period error p50 {on['p50'] / off['p50']:.2f}, p99 {on['p99'] / off['p99']:.2f}")
-        print(f"bytes per setpoint: {size / max(setpoints, 1):.1f} ({size} bytes, {setpoints} "
-              f"setpoints and {len(recording.messages) - setpoints} other messages)")
+        size = os.path.getsize(path)
+
+    def total(name, key):
+        return sum(r[key] for r in runs[name])
+
+    def median(name, key):
+        return float(np.median([r[key] for r in runs[name]]))
+
+    print(f"\nratios on/off over the {rounds} rounds: missed ticks "
+          f"{total('on', 'missed') / max(total('off', 'missed'), 1):.2f} ({total('on', 'missed')}"
+          f" / {total('off', 'missed')}), period error p50 "
+          f"{median('on', 'p50') / median('off', 'p50'):.2f}, p99 "
+          f"{median('on', 'p99') / median('off', 'p99'):.2f} (medians of the rounds)")
+    print(f"bytes per setpoint: {size / max(setpoints, 1):.1f} ({size} bytes, {setpoints} "
+          f"setpoints and {len(recording.messages) - setpoints} other messages)")
     node.destroy_node()
     rclpy.try_shutdown()
 
