@@ -184,7 +184,7 @@ def peak_abs(coeffs, h):
 
 def shift_origin(coeffs, offset):
     """Coefficients (..., D+1) of p(offset + s) in powers of s (Taylor shift by Horner's scheme)."""
-    c = np.array(coeffs, dtype=float)
+    c = np.array(coeffs, dtype=float)  # a copy in the same memory order
     x = np.asarray(offset, dtype=float)
     d = c.shape[-1] - 1
     for i in range(d):
@@ -208,33 +208,51 @@ class PiecewisePolynomial:
         self.breaks = np.asarray(breaks, dtype=float)
         self.position = position
         # (M, D+1, 3J): the powers of dt run down the rows; p, v, a of each joint across.
-        packed = np.zeros((m, d1, 3 * j))
-        packed[:, :, :j] = position.transpose(0, 2, 1)
-        for k in range(1, d1):
-            packed[:, k - 1, j:2 * j] = k * position[:, :, k]
+        packed = np.zeros((m, d1, 3, j))
+        for k in range(d1):
+            packed[:, k, 0] = position[:, :, k]
+            if k >= 1:
+                np.multiply(position[:, :, k], k, out=packed[:, k - 1, 1])
             if k >= 2:
-                packed[:, k - 2, 2 * j:] = k * (k - 1) * position[:, :, k]
-        self._packed = packed
+                np.multiply(position[:, :, k], k * (k - 1), out=packed[:, k - 2, 2])
+        self._packed = packed.reshape(m, d1, 3 * j)
         self._hold = np.concatenate([final_positions, np.zeros(2 * j)])
 
     @classmethod
     def from_joints(cls, joint_breaks, position, final_positions):
-        """Joints with breakpoints of their own, joint_breaks (J, M+1) and position (M, J, D+1),
-        merged onto the union of the breakpoints. A joint holds its final position after its own
-        last break."""
-        if np.all(joint_breaks == joint_breaks[:1]):
+        """Joints with breakpoints of their own, joint_breaks (J, M+1) from 0 and position
+        (M, J, D+1), merged onto the union of the breakpoints. A joint holds its final position
+        after its own last break.
+
+        One sort of all the breaks gives each one's place in the union; each piece is repeated over
+        the merged segments it covers and re-expanded around their starts (`shift_origin`).
+        """
+        if (joint_breaks == joint_breaks[:1]).all():
             return cls(joint_breaks[0], position, final_positions)
-        breaks = np.unique(joint_breaks)
-        start = breaks[:-1]
-        j = len(joint_breaks)
-        m = np.stack([np.searchsorted(b, start, side="right") - 1 for b in joint_breaks], axis=1)
-        np.clip(m, 0, len(position) - 1, out=m)
-        joints = np.arange(j)
-        merged = shift_origin(position[m, joints], start[:, None] - joint_breaks[joints, m])
-        held = start[:, None] >= joint_breaks[:, -1]
-        merged[held] = 0.0
-        merged[..., 0] = np.where(held, final_positions, merged[..., 0])
-        return cls(breaks, merged, final_positions)
+        j, n = joint_breaks.shape
+        every = joint_breaks.ravel()
+        order = np.argsort(every, kind="stable")
+        ordered = every[order]
+        distinct = np.empty(len(every), dtype=bool)
+        distinct[0] = True
+        np.not_equal(ordered[1:], ordered[:-1], out=distinct[1:])
+        breaks = ordered[distinct]
+        place = np.empty(len(every), dtype=np.intp)  # of each joint's break in the union
+        place[order] = np.cumsum(distinct) - 1
+        place = place.reshape(j, n)
+        covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
+        np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
+        np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
+        covered = covered.ravel()
+        # Coefficient planes (D+1, J, pieces), a last piece per joint holding its final position
+        # from its last break on.
+        planes = np.zeros((position.shape[-1], j, n))
+        planes[:, :, :-1] = position.transpose(2, 1, 0)
+        planes[0, :, -1] = final_positions
+        merged = np.repeat(planes.reshape(len(planes), -1), covered, axis=1)
+        offset = np.tile(breaks[:-1], j) - np.repeat(every, covered)
+        merged = shift_origin(merged.T, offset).T.reshape(len(planes), j, -1)
+        return cls(breaks, merged.transpose(2, 1, 0), final_positions)
 
     def peaks(self):
         """Exact peaks of |velocity| and |acceleration| in each segment, each (M, J)."""
