@@ -225,3 +225,23 @@ def test_before_start_is_the_start_state_and_after_end_the_goal_at_rest():
     qs, qd, qdd = traj.sample([-5.0, times[-1], times[-1] + 5])
     np.testing.assert_allclose(qs, [q[0], q[-1], q[-1]], atol=1e-12)
     assert np.all(qd == 0) and np.all(qdd[1:] == 0)
+
+
+@pytest.mark.parametrize("degree", (3, 4))
+@pytest.mark.parametrize("seed", range(20))
+def test_max_peak_abs_is_the_exact_maximum_of_the_segment_peaks(degree, seed):
+    """The bounded fast path agrees with solving every segment, including segments whose peaks lie
+    just over and just under each other's, at the ends or inside."""
+    from trajectory_server.polynomial import max_peak_abs, peak_abs
+    rng = np.random.default_rng(seed)
+    coeffs = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
+    h = rng.uniform(0.1, 3.0, size=(30, 4))
+    # Rescale a few segments so their exact peaks tie a neighbour's to within 1e-13 either way.
+    exact = peak_abs(coeffs, h)
+    for joint in range(4):
+        best = int(np.argmax(exact[:, joint]))
+        other = (best + 1 + seed) % 30
+        coeffs[other, joint] *= exact[best, joint] / exact[other, joint] * (1 + (-1) ** seed * 1e-13)
+    coeffs[0, 0, 1:] = 0.0  # a constant: the peak at both ends
+    np.testing.assert_allclose(max_peak_abs(coeffs, h), peak_abs(coeffs, h).max(axis=0),
+                               rtol=1e-14, atol=0)

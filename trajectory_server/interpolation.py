@@ -35,7 +35,7 @@ import numpy as np
 from . import lspb
 from .errors import TrajectoryError
 from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
-                         heuristic_via_velocities, peak_abs, quintic_coefficients,
+                         heuristic_via_velocities, max_peak_abs, peak_abs, quintic_coefficients,
                          spline_via_velocities)
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
@@ -361,15 +361,16 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
 # --- the methods: each builds a candidate for knot durations (N-1, J) and a time stretch (J,) ----
 
 class _Candidate:
-    """One build for given durations: the knots it passes, its exact peaks per segment, for LSPB
-    how its blends fit, and how to make its PiecewisePolynomial once it is chosen."""
+    """One build for given durations: the knots it passes, its exact peaks per segment and per
+    joint, for LSPB how its blends fit, and how to make its PiecewisePolynomial once it is chosen."""
 
-    def __init__(self, knot_positions, durations, peaks, make_polynomial, blend_stretch=None,
-                 raise_if_infeasible=None):
+    def __init__(self, knot_positions, durations, peaks, peak_maxima, make_polynomial,
+                 blend_stretch=None, raise_if_infeasible=None):
         self.knot_positions = knot_positions
         self.knot_times = np.concatenate([np.zeros((1, durations.shape[1])),
                                           np.cumsum(durations, axis=0)])
         self._peaks = peaks                           # () -> |v|, |a| peaks, (segments, J) each
+        self._peak_maxima = peak_maxima               # () -> the same, max over segments, (J,) each
         self.make_polynomial = make_polynomial
         self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
@@ -377,6 +378,10 @@ class _Candidate:
     @cached_property
     def peaks(self):
         return self._peaks()
+
+    @cached_property
+    def peak_maxima(self):
+        return self._peak_maxima()
 
 
 class _Polynomial:
@@ -398,11 +403,11 @@ class _Polynomial:
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
-        def peaks():
-            velocity = derivative(coeffs)
-            return peak_abs(velocity, h), peak_abs(derivative(velocity), h)
-
-        return _Candidate(q, h, peaks, lambda: _polynomial(coeffs, h, q[-1]))
+        velocity = derivative(coeffs)
+        acceleration = derivative(velocity)
+        return _Candidate(q, h, lambda: (peak_abs(velocity, h), peak_abs(acceleration, h)),
+                          lambda: (max_peak_abs(velocity, h), max_peak_abs(acceleration, h)),
+                          lambda: _polynomial(coeffs, h, q[-1]))
 
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
@@ -449,7 +454,8 @@ class _LSPB:
         def peaks():
             return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
 
-        return _Candidate(q, h, peaks, make_polynomial, stretch,
+        return _Candidate(q, h, peaks, lambda: tuple(p.max(axis=0) for p in peaks()),
+                          make_polynomial, stretch,
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
 
@@ -505,10 +511,10 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends):
         return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
     if np.all(np.isinf(v_max)) and np.all(np.isinf(a_max)):
         return np.zeros(len(v_max))
-    peak_v, peak_a = candidate.peaks
-    ratio = (peak_v / v_max).max(axis=0)
+    peak_v, peak_a = candidate.peak_maxima
+    ratio = peak_v / v_max
     if blend_stretch is None:
-        ratio = np.maximum(ratio, np.sqrt(peak_a / a_max).max(axis=0))
+        ratio = np.maximum(ratio, np.sqrt(peak_a / a_max))
     return ratio
 
 

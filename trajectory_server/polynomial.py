@@ -6,8 +6,11 @@ and seconds: ``c[..., k]`` multiplies ``(t - t_start)**k``. Arrays broadcast ove
 joints. numpy and scipy only; no ROS imports.
 """
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import solve_banded
+from scipy.special import comb
 
 
 def cubic_coefficients(q0, q1, v0, v1, h):
@@ -128,13 +131,13 @@ def _cubic_roots(c0, c1, c2, c3):
     angle = np.arccos(np.clip(np.where(three, 3.0 * r / (p * m + (~three)), 0.0), -1.0, 1.0)) / 3.0
     trig = m[..., None] * np.cos(angle[..., None] - 2.0 * np.pi / 3.0 * np.arange(3))
     root = np.sqrt(np.where(three, 0.0, disc))
-    single = np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root)
-    y = np.where(three[..., None], trig, np.stack([single, single + np.nan, single + np.nan], -1))
-    x = y - b[..., None] / 3.0
-    coeffs = np.stack([d, c, b, np.ones_like(b)], axis=-1)[..., None, :]
-    slope = derivative(coeffs)
-    for _ in range(2):
-        step = evaluate(coeffs, x) / evaluate(slope, x)
+    x = np.full(trig.shape, np.nan)
+    x[..., 0] = np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root)
+    np.copyto(x, trig, where=three[..., None])
+    x -= b[..., None] / 3.0
+    b, c, d = b[..., None], c[..., None], d[..., None]
+    for _ in range(2):  # Newton on the monic x^3 + b x^2 + c x + d, by Horner
+        step = (((x + b) * x + c) * x + d) / ((3.0 * x + 2.0 * b) * x + c)
         x = np.where(np.isfinite(step), x - step, x)
     return x
 
@@ -158,7 +161,8 @@ def _critical_points(c, h):
             cubic = np.abs(slope[:, 3]) > 1e-12
             x = np.full((len(c), 3), np.nan)
             x[cubic] = _cubic_roots(*slope[cubic].T)
-            x[~cubic, :2] = np.stack(_quadratic_roots(*slope[~cubic, :3].T), axis=-1)
+            if not cubic.all():
+                x[~cubic, :2] = np.stack(_quadratic_roots(*slope[~cubic, :3].T), axis=-1)
             roots = x * h[:, None]
     return np.where((roots > 0) & (roots < h[:, None]), roots, np.nan)
 
@@ -180,6 +184,59 @@ def peak_abs(coeffs, h):
         inner = np.abs(evaluate(c[:, None, :], np.where(np.isnan(t), 0.0, t)))
         peak = np.maximum(peak, np.where(np.isnan(t), 0.0, inner).max(axis=1))
     return peak.reshape(shape)
+
+
+HULL_PIECES = 4
+"""`max_peak_abs` bounds each segment by the Bernstein coefficients of this many equal pieces."""
+
+
+@lru_cache(maxsize=None)
+def _hull_matrix(d):
+    """(D+1, P (D+1)): ascending coefficients a_k of p(x) on [0, 1] @ it = the Bernstein
+    coefficients of p on each of P = HULL_PIECES equal pieces [u, u + w], whose convex hull holds p
+    there: max |p| <= max |b|, and the first and last of each piece are p(u) and p(u + w).
+
+    On a piece, p(u + w y) = sum_k a'_k y^k with a'_k = sum_{m >= k} C(m, k) u^(m-k) w^k a_m, and
+    its Bernstein coefficients are b_i = sum_{k <= i} C(i, k) / C(D, k) a'_k.
+    """
+    k, i = np.arange(d + 1)[:, None], np.arange(d + 1)
+    bernstein = np.where(k <= i, comb(i, k) / comb(d, k), 0.0)
+    w = 1.0 / HULL_PIECES
+    return np.concatenate([
+        np.where(k >= i, comb(k, i) * (piece * w) ** np.maximum(k - i, 0) * w ** i, 0.0) @ bernstein
+        for piece in range(HULL_PIECES)], axis=1)
+
+
+def _piece_ends(d):
+    """Rows of `_hull_matrix(d).T` that are values of p: the first and last of each piece."""
+    return np.concatenate([np.arange(0, HULL_PIECES * (d + 1), d + 1),
+                           np.arange(d, HULL_PIECES * (d + 1), d + 1)])
+
+
+def max_peak_abs(coeffs, h):
+    """max over the first axis (segments) of `peak_abs`, exactly, solving only where it can be.
+
+    Bernstein coefficients on pieces of each segment bound its peak from above, and the values at
+    the pieces' ends from below; only the segments whose bound reaches the largest such value of
+    their column (less a relative 1e-12 for rounding) can hold the maximum, and only those are
+    solved exactly. coeffs (S, ..., D+1), h broadcastable to (S, ...). Returns (...).
+    """
+    d = coeffs.shape[-1] - 1
+    if d < 3:  # the roots of p' are a vertex at most: solving is as cheap as bounding
+        return peak_abs(coeffs, h).max(axis=0)
+    h = np.broadcast_to(h, coeffs.shape[:-1])
+    scaled = np.empty((d + 1,) + h.shape)  # c_k h^k: the coefficients in x = t/h on [0, 1]
+    scaled[0] = coeffs[..., 0]
+    power = h
+    for k in range(1, d + 1):
+        np.multiply(coeffs[..., k], power, out=scaled[k])
+        power = power * h
+    hull = np.abs(_hull_matrix(d).T @ scaled.reshape(d + 1, -1))  # (pieces (D+1), segments...)
+    ends = hull[_piece_ends(d)].max(axis=0).reshape(h.shape)
+    candidate = hull.max(axis=0).reshape(h.shape) >= ends.max(axis=0) * (1.0 - 1e-12)
+    peaks = np.zeros(candidate.shape)
+    peaks[candidate] = peak_abs(coeffs[candidate], h[candidate])
+    return peaks.max(axis=0)
 
 
 def shift_origin(coeffs, offset):
