@@ -245,3 +245,29 @@ def test_max_peak_abs_is_the_exact_maximum_of_the_segment_peaks(degree, seed):
     coeffs[0, 0, 1:] = 0.0  # a constant: the peak at both ends
     np.testing.assert_allclose(max_peak_abs(coeffs, h), peak_abs(coeffs, h).max(axis=0),
                                rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize("method", POLYNOMIAL)
+@pytest.mark.parametrize("synchronize", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_stretch_by_scaled_coefficients_is_the_plan_on_stretched_times(method, synchronize, seed):
+    """on_limit="scale" stretches the coefficients (a_i / k^i) instead of planning again: the same
+    trajectory as planning on times k t with velocities v / k and accelerations a / k^2."""
+    rng, q, times = random_goal(seed, n=6)
+    given = {}
+    if method in ("cubic", "quintic"):
+        given["velocities"] = rng.normal(size=q.shape)
+    if method == "quintic":
+        given["accelerations"] = rng.normal(size=q.shape)
+    v_max, a_max = rng.uniform(0.2, 1.0, 3), rng.uniform(0.2, 2.0, 3)
+    traj = plan(q, times, method=method, max_velocity=v_max, max_acceleration=a_max,
+                synchronize=synchronize, **given)
+    assert traj.time_scale > 1
+    t = np.linspace(0, traj.duration, 997)
+    for joint in range(q.shape[1]):  # the joints are independent given their knot times
+        k = traj.knot_times[-1, joint] / times[-1]
+        again = plan(q[:, [joint]], times * k, method=method,
+                     **{key: value[:, [joint]] / k ** (2 if key == "accelerations" else 1)
+                        for key, value in given.items()})
+        for ours, theirs in zip(traj.sample(t), again.sample(t)):
+            np.testing.assert_allclose(ours[:, joint], theirs[:, 0], rtol=0, atol=1e-9)

@@ -10,7 +10,8 @@ Timing
   and ``on_limit="scale"`` stretches the time *uniformly* by the smallest factor k that fits
   (``Trajectory.time_scale``); given knot velocities become v/k and accelerations a/k^2, so the
   path keeps its shape. For the polynomial methods the peaks then scale exactly as 1/k and 1/k^2,
-  so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step; LSPB keeps its blend acceleration,
+  so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step, applied to the coefficients
+  (a_i -> a_i / k^i) instead of planning again; LSPB keeps its blend acceleration,
   so k is found by a short fixed-point iteration. LSPB blends that do not fit the given times
   raise (naming the smallest acceleration that fits) when blend_acceleration was given, or with
   on_limit="reject"; when they run at max_acceleration, "scale" stretches the time to fit them.
@@ -28,6 +29,7 @@ Timing
 Limits hold to a relative 1e-12 (floating point); an infinite limit means unlimited.
 """
 
+import math
 from functools import cached_property
 
 import numpy as np
@@ -148,16 +150,17 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     a_knots = _knot_values(accelerations, q.shape, "accelerations")
     v_start = _start_value(start_velocity, j, "start_velocity")
     a_start = _start_value(start_acceleration, j, "start_acceleration")
-    _check_method_inputs(method, v_knots, a_knots, pass_through, v_start, a_start)
-    pinned = np.any(v_start != 0) or np.any(a_start != 0)
+    moving, accelerating = bool(v_start.any()), bool(a_start.any())
+    _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
+    pinned = moving or accelerating
 
     blend = None
     if method == "lspb":
         blend = a_max if blend_acceleration is None else _limit(blend_acceleration, j,
                                                                 "blend_acceleration")
-        over = np.flatnonzero(blend > a_max * (1 + _LIMIT_TOLERANCE))
-        if len(over):
-            k = int(over[0])
+        over = blend > a_max * (1 + _LIMIT_TOLERANCE)
+        if over.any():
+            k = int(np.argmax(over))
             raise TrajectoryError(
                 f"blend_acceleration: joint {k}: {blend[k]:.6g} rad/s^2 exceeds max_acceleration "
                 f"{a_max[k]:.6g} rad/s^2", reason="acceleration_limit",
@@ -167,7 +170,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         durations = _durations_from_limits(method, q, v_max, blend if method == "lspb" else a_max,
                                            synchronize)
     else:
-        durations = np.repeat(np.diff(_times(times, n))[:, None], j, axis=1)
+        durations = np.repeat(_time_steps(times, n)[:, None], j, axis=1)
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
         _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start, a_start)
@@ -189,7 +192,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         if method != "lspb" and not pinned:
             # Peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch.
             scale = np.where(ok, 1.0, ratio if not synchronize else ratio.max())
-            candidate = build(durations * scale, scale)
+            candidate = candidate.stretched(scale)
             break
         misfit = np.where(ok, misfit, scale)
         if misfit.max() >= _MAX_TIME_SCALE:
@@ -232,6 +235,8 @@ def _knots(positions):
 
 
 def _check_finite(values, field):
+    if math.isfinite(values.sum()):  # NaN or inf anywhere makes the sum NaN or inf
+        return
     bad = np.argwhere(~np.isfinite(values))
     if len(bad):
         where = tuple(int(i) for i in bad[0])
@@ -241,7 +246,8 @@ def _check_finite(values, field):
                               index=knot, joint=joint, value=float(values[where]))
 
 
-def _times(times, n):
+def _time_steps(times, n):
+    """The (N-1,) durations between the knot times, after checking them."""
     t = np.asarray(times, dtype=float)
     if t.shape != (n,):
         raise TrajectoryError(f"times: expected {n} values (one per knot), got shape {t.shape}",
@@ -250,13 +256,13 @@ def _times(times, n):
     if t[0] != 0.0:
         raise TrajectoryError(f"times: knot 0: must be 0 (the start), got {t[0]}", field="times",
                               index=0, value=float(t[0]))
-    steps = np.diff(t)
-    if np.any(steps <= 0):
+    steps = t[1:] - t[:-1]
+    if not (steps > 0).all():
         i = int(np.argmax(steps <= 0)) + 1
         raise TrajectoryError(f"times: knot {i}: {t[i]} s is not after knot {i - 1} ({t[i - 1]} s);"
                               f" times must increase strictly", field="times", index=i,
                               value=float(t[i]))
-    return t
+    return steps
 
 
 def _knot_values(values, shape, field):
@@ -282,9 +288,8 @@ def _limit(value, j, field):
     if v.shape != (j,):
         raise TrajectoryError(f"{field}: expected one value or {j} (one per joint), got shape "
                               f"{v.shape}", field=field)
-    bad = np.flatnonzero(np.isnan(v) | (v <= 0))
-    if len(bad):
-        k = int(bad[0])
+    if not (v > 0).all():  # NaN fails too
+        k = int(np.argmax(~(v > 0)))
         raise TrajectoryError(f"{field}: joint {k}: {v[k]} must be positive (inf for unlimited)",
                               field=field, joint=k, value=float(v[k]))
     return v
@@ -302,11 +307,11 @@ def _start_value(value, j, field):
     return v
 
 
-def _check_method_inputs(method, v_knots, a_knots, pass_through, v_start, a_start):
-    if np.any(v_start != 0) and method == "linear":
+def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating):
+    if moving and method == "linear":
         raise TrajectoryError("start_velocity: not with method 'linear' (its velocity jumps at "
                               "the knots by design)", field="start_velocity")
-    if np.any(a_start != 0) and method != "quintic":
+    if accelerating and method != "quintic":
         raise TrajectoryError(f"start_acceleration: only quintic takes one, not {method!r}",
                               field="start_acceleration")
     if v_knots is not None and method in ("linear", "lspb"):
@@ -361,19 +366,20 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
 # --- the methods: each builds a candidate for knot durations (N-1, J) and a time stretch (J,) ----
 
 class _Candidate:
-    """One build for given durations: the knots it passes, its exact peaks per segment and per
-    joint, for LSPB how its blends fit, and how to make its PiecewisePolynomial once it is chosen."""
+    """One build for given durations: the knots it passes and when, its exact peaks per segment
+    and per joint, for LSPB how its blends fit, and how to make its PiecewisePolynomial once it is
+    chosen (polynomial methods: and how to stretch it, `stretched`)."""
 
-    def __init__(self, knot_positions, durations, peaks, peak_maxima, make_polynomial,
-                 blend_stretch=None, raise_if_infeasible=None):
+    def __init__(self, knot_positions, knot_times, peaks, peak_maxima, make_polynomial,
+                 blend_stretch=None, raise_if_infeasible=None, stretched=None):
         self.knot_positions = knot_positions
-        self.knot_times = np.concatenate([np.zeros((1, durations.shape[1])),
-                                          np.cumsum(durations, axis=0)])
+        self.knot_times = knot_times
         self._peaks = peaks                           # () -> |v|, |a| peaks, (segments, J) each
         self._peak_maxima = peak_maxima               # () -> the same, max over segments, (J,) each
         self.make_polynomial = make_polynomial
         self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
+        self.stretched = stretched                    # polynomials: (k (J,)) -> time stretched by k
 
     @cached_property
     def peaks(self):
@@ -403,11 +409,22 @@ class _Polynomial:
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
-        velocity = derivative(coeffs)
-        acceleration = derivative(velocity)
-        return _Candidate(q, h, lambda: (peak_abs(velocity, h), peak_abs(acceleration, h)),
-                          lambda: (max_peak_abs(velocity, h), max_peak_abs(acceleration, h)),
-                          lambda: _polynomial(coeffs, h, q[-1]))
+        return self._candidate(coeffs, h, _knot_times(h))
+
+    def _candidate(self, coeffs, h, knot_times):
+        def peaks(of_segments):
+            velocity = derivative(coeffs)
+            return of_segments(velocity, h), of_segments(derivative(velocity), h)
+
+        def stretched(k):
+            """The same path in time stretched by k (J,): coefficients a_i / k^i (so velocities
+            / k, accelerations / k^2), knot times k t."""
+            return self._candidate(coeffs * (1.0 / k[:, None]) ** np.arange(coeffs.shape[-1]),
+                                   h * k, knot_times * k)
+
+        return _Candidate(self.q, knot_times, lambda: peaks(peak_abs),
+                          lambda: peaks(max_peak_abs),
+                          lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
 
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
@@ -454,7 +471,7 @@ class _LSPB:
         def peaks():
             return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
 
-        return _Candidate(q, h, peaks, lambda: tuple(p.max(axis=0) for p in peaks()),
+        return _Candidate(q, _knot_times(h), peaks, lambda: tuple(p.max(axis=0) for p in peaks()),
                           make_polynomial, stretch,
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
@@ -488,10 +505,17 @@ def stop(position, velocity, max_acceleration):
                       1.0)
 
 
-def _polynomial(coeffs, h, q_final):
-    """Segments (N-1, J, D+1) with durations (N-1, J) as one PiecewisePolynomial."""
-    breaks = np.concatenate([np.zeros((1, h.shape[1])), np.cumsum(h, axis=0)])
-    return PiecewisePolynomial.from_joints(breaks.T, coeffs, q_final)
+def _knot_times(durations):
+    """(N, J) times from 0 of the knots that segments of durations (N-1, J) join."""
+    times = np.empty((len(durations) + 1, durations.shape[1]))
+    times[0] = 0.0
+    np.cumsum(durations, axis=0, out=times[1:])
+    return times
+
+
+def _polynomial(coeffs, knot_times, q_final):
+    """Segments (N-1, J, D+1) between knot times (N, J) as one PiecewisePolynomial."""
+    return PiecewisePolynomial.from_joints(knot_times.T, coeffs, q_final)
 
 
 # --- limits ----------------------------------------------------------------------------------------
