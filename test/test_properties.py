@@ -227,24 +227,37 @@ def test_before_start_is_the_start_state_and_after_end_the_goal_at_rest():
     assert np.all(qd == 0) and np.all(qdd[1:] == 0)
 
 
-@pytest.mark.parametrize("degree", (3, 4))
+@pytest.mark.parametrize("degree", (2, 4))
+@pytest.mark.parametrize("synchronize", [True, False])
 @pytest.mark.parametrize("seed", range(20))
-def test_max_peak_abs_is_the_exact_maximum_of_the_segment_peaks(degree, seed):
-    """The bounded fast path agrees with solving every segment, including segments whose peaks lie
-    just over and just under each other's, at the ends or inside."""
-    from trajectory_server.polynomial import max_peak_abs, peak_abs
+def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, synchronize, seed):
+    """The bounded fast path (exact roots only where a bound can reach the maximum) agrees with
+    solving every segment, including segments whose peaks lie just over and just under each
+    other's, at the ends or inside; where the limits hold it may give a bound that holds too."""
+    from trajectory_server.interpolation import _LIMIT_TOLERANCE, _peak_ratio
+    from trajectory_server.polynomial import derivative, peak_abs
     rng = np.random.default_rng(seed)
-    coeffs = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
+    velocity = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
     h = rng.uniform(0.1, 3.0, size=(30, 4))
     # Rescale a few segments so their exact peaks tie a neighbour's to within 1e-13 either way.
-    exact = peak_abs(coeffs, h)
+    exact = peak_abs(velocity, h)
     for joint in range(4):
         best = int(np.argmax(exact[:, joint]))
         other = (best + 1 + seed) % 30
-        coeffs[other, joint] *= exact[best, joint] / exact[other, joint] * (1 + (-1) ** seed * 1e-13)
-    coeffs[0, 0, 1:] = 0.0  # a constant: the peak at both ends
-    np.testing.assert_allclose(max_peak_abs(coeffs, h), peak_abs(coeffs, h).max(axis=0),
-                               rtol=1e-14, atol=0)
+        velocity[other, joint] *= exact[best, joint] / exact[other, joint] * (1 + (-1) ** seed * 1e-13)
+    velocity[0, 0, 1:] = 0.0  # a constant: the peak at both ends
+    acceleration = derivative(velocity)
+    peak_v, peak_a = peak_abs(velocity, h), peak_abs(acceleration, h)
+    for loose in (1.0, 3.0):  # limits that bind somewhere, and limits that hold everywhere
+        v_max = peak_v.max() * rng.uniform(0.3, 1.3, 4) * loose
+        a_max = peak_a.max() * rng.uniform(0.3, 1.3, 4) * loose ** 2
+        brute = np.maximum(peak_v / v_max, np.sqrt(peak_a / a_max)).max(axis=0)
+        expected = np.full(4, brute.max()) if synchronize else brute
+        ratio = _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize)
+        over = expected > 1 + _LIMIT_TOLERANCE
+        np.testing.assert_allclose(ratio[over], expected[over], rtol=1e-14)
+        assert np.all(ratio[~over] <= 1 + _LIMIT_TOLERANCE)
+        assert np.all(ratio >= expected * (1 - 1e-12))
 
 
 @pytest.mark.parametrize("method", POLYNOMIAL)

@@ -37,7 +37,7 @@ import numpy as np
 from . import lspb
 from .errors import TrajectoryError
 from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
-                         heuristic_via_velocities, max_peak_abs, peak_abs, quintic_coefficients,
+                         heuristic_via_velocities, peak_abs, peak_bounds, quintic_coefficients,
                          spline_via_velocities)
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
@@ -178,7 +178,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
 
     def fits(scale):
         candidate = build(durations * scale, scale)
-        ratio = _stretch_ratio(candidate, v_max, a_max, stretch_blends)
+        ratio = _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize)
         ok = ratio <= 1 + _LIMIT_TOLERANCE
         return candidate, ratio, (np.full(j, ok.all()) if synchronize else ok)
 
@@ -370,12 +370,12 @@ class _Candidate:
     and per joint, for LSPB how its blends fit, and how to make its PiecewisePolynomial once it is
     chosen (polynomial methods: and how to stretch it, `stretched`)."""
 
-    def __init__(self, knot_positions, knot_times, peaks, peak_maxima, make_polynomial,
+    def __init__(self, knot_positions, knot_times, peaks, limit_ratio, make_polynomial,
                  blend_stretch=None, raise_if_infeasible=None, stretched=None):
         self.knot_positions = knot_positions
         self.knot_times = knot_times
         self._peaks = peaks                           # () -> |v|, |a| peaks, (segments, J) each
-        self._peak_maxima = peak_maxima               # () -> the same, max over segments, (J,) each
+        self.limit_ratio = limit_ratio                # (v_max, a_max, synchronize) -> (J,)
         self.make_polynomial = make_polynomial
         self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
@@ -385,9 +385,6 @@ class _Candidate:
     def peaks(self):
         return self._peaks()
 
-    @cached_property
-    def peak_maxima(self):
-        return self._peak_maxima()
 
 
 class _Polynomial:
@@ -412,9 +409,12 @@ class _Polynomial:
         return self._candidate(coeffs, h, _knot_times(h))
 
     def _candidate(self, coeffs, h, knot_times):
-        def peaks(of_segments):
+        def derivatives():
             velocity = derivative(coeffs)
-            return of_segments(velocity, h), of_segments(derivative(velocity), h)
+            return velocity, derivative(velocity)
+
+        def peaks():
+            return tuple(peak_abs(c, h) for c in derivatives())
 
         def stretched(k):
             """The same path in time stretched by k (J,): coefficients a_i / k^i (so velocities
@@ -422,8 +422,8 @@ class _Polynomial:
             return self._candidate(coeffs * (1.0 / k[:, None]) ** np.arange(coeffs.shape[-1]),
                                    h * k, knot_times * k)
 
-        return _Candidate(self.q, knot_times, lambda: peaks(peak_abs),
-                          lambda: peaks(max_peak_abs),
+        return _Candidate(self.q, knot_times, peaks,
+                          lambda *limits: _peak_ratio(*derivatives(), h, *limits),
                           lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
 
     def _knot_velocities(self, h, scale):
@@ -471,7 +471,8 @@ class _LSPB:
         def peaks():
             return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
 
-        return _Candidate(q, _knot_times(h), peaks, lambda: tuple(p.max(axis=0) for p in peaks()),
+        return _Candidate(q, _knot_times(h), peaks,
+                          lambda v_max, a_max, _: np.abs(b.velocities).max(axis=0) / v_max,
                           make_polynomial, stretch,
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
@@ -520,7 +521,7 @@ def _polynomial(coeffs, knot_times, q_final):
 
 # --- limits ----------------------------------------------------------------------------------------
 
-def _stretch_ratio(candidate, v_max, a_max, stretch_blends):
+def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     """Per joint: the stretch of time that would bring its peaks to the limits (<= 1: it fits).
 
     For the polynomial methods, peaks scale as 1/k (velocity) and 1/k^2 (acceleration); LSPB keeps
@@ -533,13 +534,50 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends):
         if not stretch_blends:
             candidate.raise_if_infeasible()
         return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
-    if np.all(np.isinf(v_max)) and np.all(np.isinf(a_max)):
+    if np.isinf(v_max).all() and np.isinf(a_max).all():
         return np.zeros(len(v_max))
-    peak_v, peak_a = candidate.peak_maxima
-    ratio = peak_v / v_max
-    if blend_stretch is None:
-        ratio = np.maximum(ratio, np.sqrt(peak_a / a_max))
-    return ratio
+    return candidate.limit_ratio(v_max, a_max, synchronize)
+
+
+def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
+    """max(|v| / v_max, sqrt(|a| / a_max)) over the segments (N-1, J) of each joint, or of all
+    joints if synchronize, (J,): exact where it exceeds 1 + _LIMIT_TOLERANCE; where it does not,
+    an upper bound that does not either (the limits hold, by how much does not matter).
+
+    From `peak_bounds`, only the segments whose upper bound reaches the largest lower bound of
+    their joint (or of all joints), less a relative 1e-12 for rounding, and is not exact already,
+    can hold the maximum: only those are solved exactly (`peak_abs`).
+    """
+    quantities = []  # (coefficients, limit, power, upper ratio, lower ratio)
+    for coeffs, limit, power in ((velocity, v_max, 1.0), (acceleration, a_max, 0.5)):
+        upper, lower = peak_bounds(coeffs, h)
+        upper_ratio = (upper / limit) ** power
+        quantities.append((coeffs, limit, power, upper_ratio,
+                           upper_ratio if lower is upper else (lower / limit) ** power))
+
+    def group_max(which):
+        if synchronize:
+            return max(float(q[which].max()) for q in quantities)
+        return np.maximum(*(q[which].max(axis=0) for q in quantities))
+
+    bound = group_max(3)
+    over = bound > 1 + _LIMIT_TOLERANCE
+    if np.any(over):
+        floor = group_max(4)
+        ratio = np.where(over, floor, bound)
+        for coeffs, limit, power, upper, lower in quantities:
+            if upper is lower:
+                continue
+            rows = (upper >= floor * (1.0 - 1e-12)) & (upper > lower) & over
+            if rows.any():
+                segment, joint = np.nonzero(rows)
+                exact = (peak_abs(coeffs[segment, joint], h[segment, joint]) / limit[joint]) ** power
+                if synchronize:
+                    ratio = np.maximum(ratio, exact.max())
+                else:
+                    np.maximum.at(ratio, joint, exact)
+        bound = ratio
+    return np.broadcast_to(bound, v_max.shape)
 
 
 def _raise_limit(candidate, v_max, a_max):

@@ -109,18 +109,18 @@ def _quadratic_roots(c0, c1, c2):
     """Real roots of c2 x^2 + c1 x + c0 (NaN where none), by the cancellation-free formula
     q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. As c2 -> 0 the first root
     runs off to infinity and the second tends to the linear root -c0/c1, so no degree test is
-    needed."""
+    needed. Returns (2, ...)."""
     disc = c1 * c1 - 4.0 * c2 * c0
     q = -0.5 * (c1 + np.copysign(np.sqrt(np.where(disc >= 0, disc, np.nan)), c1))
-    return q / c2, c0 / q
+    return np.stack([q / c2, c0 / q])
 
 
 def _cubic_roots(c0, c1, c2, c3):
-    """Real roots of c3 x^3 + c2 x^2 + c1 x + c0, c3 != 0: (..., 3), NaN where fewer than three.
+    """Real roots of c3 x^3 + c2 x^2 + c1 x + c0, c3 != 0: (3, ...), NaN where fewer than three.
 
     Depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
-    4p^3 + 27r^2 < 0, else the one real root by Cardano's formula with real cube roots. Two
-    Newton steps polish them.
+    4p^3 + 27r^2 < 0, else the one real root by Cardano's formula with real cube roots. A Newton
+    step polishes them.
     """
     b, c, d = c2 / c3, c1 / c3, c0 / c3
     p = c - b * b / 3.0
@@ -129,65 +129,79 @@ def _cubic_roots(c0, c1, c2, c3):
     three = disc < 0
     m = 2.0 * np.sqrt(np.where(three, -p / 3.0, 0.0))
     angle = np.arccos(np.clip(np.where(three, 3.0 * r / (p * m + (~three)), 0.0), -1.0, 1.0)) / 3.0
-    trig = m[..., None] * np.cos(angle[..., None] - 2.0 * np.pi / 3.0 * np.arange(3))
+    x = m * np.cos(angle - _THIRDS)
     root = np.sqrt(np.where(three, 0.0, disc))
-    x = np.full(trig.shape, np.nan)
-    x[..., 0] = np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root)
-    np.copyto(x, trig, where=three[..., None])
-    x -= b[..., None] / 3.0
-    b, c, d = b[..., None], c[..., None], d[..., None]
-    for _ in range(2):  # Newton on the monic x^3 + b x^2 + c x + d, by Horner
-        step = (((x + b) * x + c) * x + d) / ((3.0 * x + 2.0 * b) * x + c)
-        x = np.where(np.isfinite(step), x - step, x)
-    return x
+    x[0] = np.where(three, x[0], np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root))
+    x[1:, ~three] = np.nan
+    x -= b / 3.0
+    step = (((x + b) * x + c) * x + d) / ((3.0 * x + 2.0 * b) * x + c)  # Newton, by Horner
+    return np.where(np.isfinite(step), x - step, x)
 
 
-def _critical_points(c, h):
-    """Real roots of p' inside (0, h) for polynomials of degree 2..4, ascending c (S, D+1): (S, D-1),
-    NaN elsewhere."""
-    d = c.shape[-1] - 1
+_THIRDS = 2.0 * np.pi / 3.0 * np.arange(3)[:, None]
+
+
+def _stationary_points(b):
+    """Where p' = 0 for p of degree 2..4 on [0, 1], ascending coefficients as planes (D+1, S):
+    (D-1, S), each clipped into [0, 1] (0 where there is none: p(0) counts anyway).
+
+    A vertex, the roots of a quadratic, or of a cubic, in closed form. A leading term of p' below
+    1e-12 of its largest moves p by less than that on [0, 1] (and at an extremum its value only to
+    second order): those rows are quadratics.
+    """
+    d = len(b) - 1
+    slope = b[1:] * np.arange(1, d + 1)[:, None]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         if d == 2:
-            roots = (-c[:, 1] / (2.0 * c[:, 2]))[:, None]
+            x = -slope[:1] / slope[1]
         elif d == 3:
-            roots = np.stack(_quadratic_roots(c[:, 1], 2.0 * c[:, 2], 3.0 * c[:, 3]), axis=-1)
+            x = _quadratic_roots(*slope)
         else:
-            # In x = t/h on [0, 1], so that a negligible leading term can be told (below 1e-12 of
-            # the largest: it then moves the polynomial by less than that on [0, 1], and at an
-            # extremum the value only to second order): those rows are quadratics.
-            slope = derivative(c * np.cumprod(np.repeat(h[:, None], d + 1, axis=1), axis=1)
-                               / h[:, None])
-            slope /= np.maximum(np.abs(slope).max(axis=1, keepdims=True), 1e-300)
-            cubic = np.abs(slope[:, 3]) > 1e-12
-            x = np.full((len(c), 3), np.nan)
-            x[cubic] = _cubic_roots(*slope[cubic].T)
+            cubic = np.abs(slope[3]) > 1e-12 * np.abs(slope).max(axis=0)
+            x = np.full((3, b.shape[1]), np.nan)
+            x[:, cubic] = _cubic_roots(*slope[:, cubic])
             if not cubic.all():
-                x[~cubic, :2] = np.stack(_quadratic_roots(*slope[~cubic, :3].T), axis=-1)
-            roots = x * h[:, None]
-    return np.where((roots > 0) & (roots < h[:, None]), roots, np.nan)
+                x[:2, ~cubic] = _quadratic_roots(*slope[:3, ~cubic])
+    return np.fmin(np.fmax(x, 0.0), 1.0)  # fmax: NaN -> 0
+
+
+def _unit_interval(coeffs, h):
+    """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
+    shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
+    c = coeffs.reshape(-1, d1).T
+    h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
+    b = np.empty(c.shape)
+    b[0] = c[0]
+    power = h
+    for k in range(1, d1):
+        np.multiply(c[k], power, out=b[k])
+        power = power * h
+    return b
 
 
 def peak_abs(coeffs, h):
     """Exact max |p(t)| on [0, h] of polynomials of degree <= 4, ascending coefficients (..., D+1).
 
-    The peak is at an end or where p' = 0 inside: a vertex, the roots of a quadratic, or of a
-    cubic, all in closed form. Returns (...).
+    The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
+    c_k h^k) by `_stationary_points`. Returns (...).
     """
     shape = coeffs.shape[:-1]
-    if coeffs.shape[-1] == 0:  # the derivative of a constant
+    d = coeffs.shape[-1] - 1
+    if d < 0:  # the derivative of a constant
         return np.zeros(shape)
-    c = coeffs.reshape(-1, coeffs.shape[-1])
-    hh = np.broadcast_to(h, shape).reshape(-1)
-    peak = np.maximum(np.abs(c[:, 0]), np.abs(evaluate(c, hh)))
-    if c.shape[-1] >= 3:
-        t = _critical_points(c, hh)
-        inner = np.abs(evaluate(c[:, None, :], np.where(np.isnan(t), 0.0, t)))
-        peak = np.maximum(peak, np.where(np.isnan(t), 0.0, inner).max(axis=1))
+    peak = np.maximum(np.abs(coeffs[..., 0]), np.abs(evaluate(coeffs, h))).reshape(-1)
+    if d >= 2:
+        b = _unit_interval(coeffs, h)
+        x = _stationary_points(b)
+        value = b[d] * x + b[d - 1]
+        for k in range(d - 2, -1, -1):
+            value = value * x + b[k]
+        peak = np.maximum(peak, np.abs(value).max(axis=0))
     return peak.reshape(shape)
 
 
 HULL_PIECES = 4
-"""`max_peak_abs` bounds each segment by the Bernstein coefficients of this many equal pieces."""
+"""`peak_bounds` bounds each segment by the Bernstein coefficients of this many equal pieces."""
 
 
 @lru_cache(maxsize=None)
@@ -207,36 +221,28 @@ def _hull_matrix(d):
         for piece in range(HULL_PIECES)], axis=1)
 
 
+@lru_cache(maxsize=None)
 def _piece_ends(d):
     """Rows of `_hull_matrix(d).T` that are values of p: the first and last of each piece."""
     return np.concatenate([np.arange(0, HULL_PIECES * (d + 1), d + 1),
                            np.arange(d, HULL_PIECES * (d + 1), d + 1)])
 
 
-def max_peak_abs(coeffs, h):
-    """max over the first axis (segments) of `peak_abs`, exactly, solving only where it can be.
+def peak_bounds(coeffs, h):
+    """Bounds (upper, lower) on `peak_abs` of each segment, each (...), without solving.
 
-    Bernstein coefficients on pieces of each segment bound its peak from above, and the values at
-    the pieces' ends from below; only the segments whose bound reaches the largest such value of
-    their column (less a relative 1e-12 for rounding) can hold the maximum, and only those are
-    solved exactly. coeffs (S, ..., D+1), h broadcastable to (S, ...). Returns (...).
+    upper: the largest |Bernstein coefficient| on HULL_PIECES pieces of [0, h] (the convex hull
+    holds p); lower: the largest |p| at the pieces' ends. Where they are equal the bound is the
+    exact peak. Degree < 3: p' has a vertex at most, and solving is as cheap as bounding: the
+    exact peak, twice. coeffs (..., D+1), h broadcastable to (...).
     """
     d = coeffs.shape[-1] - 1
-    if d < 3:  # the roots of p' are a vertex at most: solving is as cheap as bounding
-        return peak_abs(coeffs, h).max(axis=0)
-    h = np.broadcast_to(h, coeffs.shape[:-1])
-    scaled = np.empty((d + 1,) + h.shape)  # c_k h^k: the coefficients in x = t/h on [0, 1]
-    scaled[0] = coeffs[..., 0]
-    power = h
-    for k in range(1, d + 1):
-        np.multiply(coeffs[..., k], power, out=scaled[k])
-        power = power * h
-    hull = np.abs(_hull_matrix(d).T @ scaled.reshape(d + 1, -1))  # (pieces (D+1), segments...)
-    ends = hull[_piece_ends(d)].max(axis=0).reshape(h.shape)
-    candidate = hull.max(axis=0).reshape(h.shape) >= ends.max(axis=0) * (1.0 - 1e-12)
-    peaks = np.zeros(candidate.shape)
-    peaks[candidate] = peak_abs(coeffs[candidate], h[candidate])
-    return peaks.max(axis=0)
+    if d < 3:
+        peak = peak_abs(coeffs, h)
+        return peak, peak
+    hull = np.abs(_hull_matrix(d).T @ _unit_interval(coeffs, h))  # (pieces (D+1), segments)
+    shape = coeffs.shape[:-1]
+    return hull.max(axis=0).reshape(shape), hull[_piece_ends(d)].max(axis=0).reshape(shape)
 
 
 def shift_origin(coeffs, offset):
