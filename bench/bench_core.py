@@ -33,7 +33,7 @@ def main():
     q = np.cumsum(rng.normal(scale=0.3, size=(KNOTS, JOINTS)), axis=0)   # radians
     times = np.concatenate([[0], np.cumsum(rng.uniform(0.5, 1.5, KNOTS - 1))])  # seconds
     t = np.linspace(0, times[-1], SAMPLES)
-    v_max, a_max = np.full(JOINTS, 2.0), np.full(JOINTS, 10.0)  # loose enough not to stretch
+    v_max, a_max = np.full(JOINTS, 2.0), np.full(JOINTS, 10.0)  # cubic and quintic stretch once
 
     spline_build = median_us(lambda: CubicSpline(times, q, bc_type="clamped"), args.repeat)
     spline = CubicSpline(times, q, bc_type="clamped")
