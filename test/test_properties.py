@@ -225,3 +225,62 @@ def test_before_start_is_the_start_state_and_after_end_the_goal_at_rest():
     qs, qd, qdd = traj.sample([-5.0, times[-1], times[-1] + 5])
     np.testing.assert_allclose(qs, [q[0], q[-1], q[-1]], atol=1e-12)
     assert np.all(qd == 0) and np.all(qdd[1:] == 0)
+
+
+@pytest.mark.parametrize("degree", (2, 4))
+@pytest.mark.parametrize("synchronize", [True, False])
+@pytest.mark.parametrize("seed", range(20))
+def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, synchronize, seed):
+    """The bounded fast path (exact roots only where a bound can reach the maximum) agrees with
+    solving every segment, including segments whose peaks lie just over and just under each
+    other's, at the ends or inside; where the limits hold it may give a bound that holds too."""
+    from trajectory_server.interpolation import _LIMIT_TOLERANCE, _peak_ratio
+    from trajectory_server.polynomial import derivative, peak_abs
+    rng = np.random.default_rng(seed)
+    velocity = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
+    h = rng.uniform(0.1, 3.0, size=(30, 4))
+    # Rescale a few segments so their exact peaks tie a neighbour's to within 1e-13 either way.
+    exact = peak_abs(velocity, h)
+    for joint in range(4):
+        best = int(np.argmax(exact[:, joint]))
+        other = (best + 1 + seed) % 30
+        velocity[other, joint] *= exact[best, joint] / exact[other, joint] * (1 + (-1) ** seed * 1e-13)
+    velocity[0, 0, 1:] = 0.0  # a constant: the peak at both ends
+    acceleration = derivative(velocity)
+    peak_v, peak_a = peak_abs(velocity, h), peak_abs(acceleration, h)
+    for loose in (1.0, 3.0):  # limits that bind somewhere, and limits that hold everywhere
+        v_max = peak_v.max() * rng.uniform(0.3, 1.3, 4) * loose
+        a_max = peak_a.max() * rng.uniform(0.3, 1.3, 4) * loose ** 2
+        brute = np.maximum(peak_v / v_max, np.sqrt(peak_a / a_max)).max(axis=0)
+        expected = np.full(4, brute.max()) if synchronize else brute
+        ratio = _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize)
+        over = expected > 1 + _LIMIT_TOLERANCE
+        np.testing.assert_allclose(ratio[over], expected[over], rtol=1e-14)
+        assert np.all(ratio[~over] <= 1 + _LIMIT_TOLERANCE)
+        assert np.all(ratio >= expected * (1 - 1e-12))
+
+
+@pytest.mark.parametrize("method", POLYNOMIAL)
+@pytest.mark.parametrize("synchronize", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_stretch_by_scaled_coefficients_is_the_plan_on_stretched_times(method, synchronize, seed):
+    """on_limit="scale" stretches the coefficients (a_i / k^i) instead of planning again: the same
+    trajectory as planning on times k t with velocities v / k and accelerations a / k^2."""
+    rng, q, times = random_goal(seed, n=6)
+    given = {}
+    if method in ("cubic", "quintic"):
+        given["velocities"] = rng.normal(size=q.shape)
+    if method == "quintic":
+        given["accelerations"] = rng.normal(size=q.shape)
+    v_max, a_max = rng.uniform(0.2, 1.0, 3), rng.uniform(0.2, 2.0, 3)
+    traj = plan(q, times, method=method, max_velocity=v_max, max_acceleration=a_max,
+                synchronize=synchronize, **given)
+    assert traj.time_scale > 1
+    t = np.linspace(0, traj.duration, 997)
+    for joint in range(q.shape[1]):  # the joints are independent given their knot times
+        k = traj.knot_times[-1, joint] / times[-1]
+        again = plan(q[:, [joint]], times * k, method=method,
+                     **{key: value[:, [joint]] / k ** (2 if key == "accelerations" else 1)
+                        for key, value in given.items()})
+        for ours, theirs in zip(traj.sample(t), again.sample(t)):
+            np.testing.assert_allclose(ours[:, joint], theirs[:, 0], rtol=0, atol=1e-9)
