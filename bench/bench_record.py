@@ -1,5 +1,6 @@
-"""Benchmark of recording: the stream at 1000 Hz with recording off and on (alternating, in the
-same run), the bytes per setpoint, and how long `check` takes on a synthetic 1-hour recording.
+"""Benchmark of recording: two nodes streaming at 1000 Hz at the same time, one recording and one
+not (the stalls of a shared VM hit both alike, so the difference is the recording's), the bytes
+per setpoint, and how long `check` takes on a synthetic 1-hour recording.
 
     .venv/bin/python bench/bench_record.py [--seconds 10] [--rounds 3] [--hours 1] [--check-only]
 
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_stream import measure, node_state, stop  # noqa: E402  (sets the ROS domain too)
+from bench_stream import (cpu_seconds, receive, stop,  # noqa: E402
+                          stream_statistics)  # (importing it sets the ROS domain too)
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -31,17 +33,41 @@ from trajectory_server.robot import load_robot  # noqa: E402
 RATE = 1000.0
 
 
-def stream(node, seconds, record_to=None):
-    args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-p", f"rate_hz:={RATE}"]
+def start_node(namespace, record_to=None):
+    args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-r", f"__ns:={namespace}",
+            "-p", f"rate_hz:={RATE}"]
     if record_to is not None:
         args += ["-p", "record:=true", "-p", f"record_path:={record_to}"]
-    server = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def paired_round(node, seconds, record_to, order):
+    """Two nodes streaming at once, one recording to `record_to` and one not, started in
+    `order`: the machine's stalls hit both alike, so their difference is the recording's.
+    Per side: stream_statistics, the ticks missing from the stamps received, CPU %."""
+    servers = {side: start_node(f"/{side}", record_to if side == "on" else None)
+               for side in order}
+    topics = {side: f"/{side}/trajectory_server/joint_setpoints" for side in servers}
+    start = {}
+
+    def begin():
+        start.update(t=time.monotonic(), **{side: cpu_seconds(server.pid)
+                                            for side, server in servers.items()})
+
     try:
-        result = measure(node, "/trajectory_server/joint_setpoints", server, RATE, seconds)
-        result["missed"] = int(node_state(node).get("missed_ticks", -1))
+        times = receive(node, list(topics.values()), seconds, begin)
+        elapsed = time.monotonic() - start["t"]
+        results = {}
+        for side, server in servers.items():
+            stamps = times[topics[side]][:, 2]
+            ticks = round((stamps[-1] - stamps[0]) * RATE / 1e9) + 1
+            results[side] = dict(stream_statistics(times[topics[side]], RATE),
+                                 missed=ticks - len(stamps),
+                                 cpu=100 * (cpu_seconds(server.pid) - start[side]) / elapsed)
     finally:
-        stop(server)
-    return result
+        for server in servers.values():
+            stop(server)
+    return results
 
 
 def synthetic_hour(path, hours):
@@ -97,22 +123,22 @@ def main():
 
 
 def time_stream(seconds, rounds):
-    """Print the stream at RATE with recording off and on, alternating for `rounds` rounds (a
-    single pair varies by 2x on a shared VM), the ratios of the totals, and the bytes per
-    setpoint."""
+    """Print the paired rounds (recording off and on at the same time), the ratios of the
+    totals, and the bytes per setpoint."""
     rclpy.init()
     node = rclpy.create_node("bench_record")
     runs = {"off": [], "on": []}
-    print(f"# bench_record: {RATE:g} Hz, {seconds:g} s per run, {rounds} rounds of off then on, "
-          f"{os.cpu_count()} cores")
+    print(f"# bench_record: {RATE:g} Hz, {rounds} rounds of {seconds:g} s, each with two nodes "
+          f"streaming at once, one recording; {os.cpu_count()} cores")
     print("| round | recording | delivered /s | missed ticks | period error p50 us | p99 us | "
-          "max us | CPU % |")
+          "max us | CPU % (with its writer process) |")
     print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for n in range(1, rounds + 1):
+            path = Path(tmp) / f"run{n}.mcap"
+            results = paired_round(node, seconds, path, ("off", "on") if n % 2 else ("on", "off"))
             for name in runs:
-                path = Path(tmp) / f"run{n}.mcap" if name == "on" else None
-                r = stream(node, seconds, path)
+                r = results[name]
                 runs[name].append(r)
                 print(f"| {n} | {name} | {r['delivered']:.1f} | {r['missed']} | {r['p50']:.1f} |"
                       f" {r['p99']:.0f} | {r['max']:.0f} | {r['cpu']:.0f} |", flush=True)

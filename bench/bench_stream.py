@@ -9,6 +9,7 @@ and a median period error <= 50 us; latency <= one period + 1 ms.
 """
 
 import argparse
+import glob
 import os
 import random
 import signal
@@ -49,10 +50,59 @@ except (KeyboardInterrupt, Exception):
 """
 
 
+BARE_LOOP = """
+import sys, time
+from trajectory_server.stream import TickLoop
+loop = TickLoop(float(sys.argv[1]), time.time_ns, lambda k, deadline: None, priority=50)
+loop.start()
+for line in sys.stdin:  # each line: print the counts so far
+    print(loop.sent, loop.missed, flush=True)
+"""
+
+
+class BareLoop:
+    """The node's tick loop with nothing to do, in a process of its own, running while a
+    measurement runs: the ticks it misses are the machine's stalls, which no publisher escapes.
+    `mark()` starts its count; `delivered()` is its ticks per second since then."""
+
+    def __init__(self, rate):
+        self.rate = rate
+        self.process = subprocess.Popen([sys.executable, "-c", BARE_LOOP, str(rate)],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.start = None
+
+    def counts(self):
+        self.process.stdin.write("\n")
+        self.process.stdin.flush()
+        sent, missed = (int(x) for x in self.process.stdout.readline().split())
+        return sent, missed
+
+    def mark(self):
+        self.start = self.counts()
+
+    def result(self):
+        """{'delivered': ticks/s, 'missed': ticks} since mark()."""
+        sent, missed = (now - then for now, then in zip(self.counts(), self.start))
+        return dict(delivered=self.rate * sent / (sent + missed), missed=missed)
+
+    def close(self):
+        self.process.stdin.close()
+        self.process.wait(timeout=10)
+
+
 def cpu_seconds(pid):
+    """CPU seconds used by process `pid` and its children (the node's recording process)."""
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    total = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    for children in glob.glob(f"/proc/{pid}/task/*/children"):
+        with open(children) as f:
+            for child in f.read().split():
+                try:
+                    total += cpu_seconds(int(child))
+                except FileNotFoundError:  # it ended meanwhile
+                    pass
+    return total
 
 
 def stop(process):
@@ -63,30 +113,36 @@ def stop(process):
         process.kill()
 
 
-def measure(node, topic, process, rate, seconds):
-    """Receive `topic` for `seconds`; delivered rate, period error, CPU of `process`.
-
-    The period error is taken twice: between the times this process's middleware received the
-    setpoints (the rmw `received_timestamp`: what a subscriber gets, before its own executor
-    adds its delay), and between the times its Python callback ran."""
-    received = []
-    sub = node.create_subscription(
-        JointState, topic, lambda m, info: received.append(
+def receive(node, topics, seconds, begin=lambda: None):
+    """Setpoints received on each topic for `seconds`, once every topic delivers (`begin()` is
+    called then): per topic an (K, 3) int64 array of the rmw reception time, the callback time
+    and the stamp (ns)."""
+    received = {topic: [] for topic in topics}
+    subscriptions = [node.create_subscription(
+        JointState, topic, lambda m, info, rows=received[topic]: rows.append(
             (info["received_timestamp"], time.time_ns(),
              m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)),
-        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)) for topic in topics]
     end = time.monotonic() + 30
-    while not received and time.monotonic() < end:
+    while not all(received.values()) and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     time.sleep(0.5)
-    received.clear()
-    cpu0, t0 = cpu_seconds(process.pid), time.monotonic()
+    for rows in received.values():
+        rows.clear()
+    begin()
+    t0 = time.monotonic()
     while time.monotonic() - t0 < seconds:
         rclpy.spin_once(node, timeout_sec=0.01)
-    elapsed = time.monotonic() - t0
-    cpu = (cpu_seconds(process.pid) - cpu0) / elapsed
-    node.destroy_subscription(sub)
-    times = np.array(received, dtype=np.int64)
+    for subscription in subscriptions:
+        node.destroy_subscription(subscription)
+    return {topic: np.array(rows, dtype=np.int64) for topic, rows in received.items()}
+
+
+def stream_statistics(times, rate):
+    """Delivered setpoints per second of their own stamps (a backlog in this subscriber does not
+    inflate it), and the period error (us) twice: between the times this process's middleware
+    received them (the rmw `received_timestamp`: what a subscriber gets, before its own executor
+    adds its delay), and between the times its Python callback ran."""
     period_ns = 1e9 / rate
 
     def error_us(arrivals):
@@ -94,18 +150,28 @@ def measure(node, topic, process, rate, seconds):
 
     at_reception, at_callback = error_us(times[:, 0]), error_us(times[:, 1])
     stamps = times[:, 2]
-    # Delivered: setpoints per second of their own stamps (a backlog in this subscriber does not
-    # inflate it).
     return dict(delivered=(len(stamps) - 1) / ((stamps[-1] - stamps[0]) / 1e9),
                 p50=np.percentile(at_reception, 50), p99=np.percentile(at_reception, 99),
-                max=at_reception.max(), callback_p50=np.percentile(at_callback, 50),
-                cpu=100 * cpu)
+                max=at_reception.max(), callback_p50=np.percentile(at_callback, 50))
 
 
-def node_state(node, seconds=1.5):
+def measure(node, topic, process, rate, seconds, begin=lambda: None):
+    """Receive `topic` for `seconds`: stream_statistics and the CPU use of `process`."""
+    start = {}
+
+    def started():
+        start.update(cpu=cpu_seconds(process.pid), t=time.monotonic())
+        begin()
+
+    times = receive(node, [topic], seconds, started)[topic]
+    cpu = (cpu_seconds(process.pid) - start["cpu"]) / (time.monotonic() - start["t"])
+    return dict(stream_statistics(times, rate), cpu=100 * cpu)
+
+
+def node_state(node, seconds=1.5, server="/trajectory_server"):
     """The node's next `event: state` status as a dict (missed_ticks, scheduling, ...), or {}."""
     states = []
-    sub = node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
+    sub = node.create_subscription(DiagnosticStatus, f"{server}/status",
                                    lambda m: states.append({kv.key: kv.value for kv in m.values}),
                                    10)
     end = time.monotonic() + seconds
@@ -178,16 +244,23 @@ def main():
                                        "-p", f"rate_hz:={rate}", "-p",
                                        f"thread_priority:={priority}"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            bare = BareLoop(rate) if priority else None
             try:
                 result = measure(node, "/trajectory_server/joint_setpoints", server, rate,
-                                 args.seconds)
+                                 args.seconds, bare.mark if bare else lambda: None)
+                ceiling = bare.result() if bare else None
                 state = node_state(node)
                 if rate == max(rates) and priority:
                     lat = latency(node)
             finally:
                 stop(server)
+                if bare:
+                    bare.close()
             row(f"trajectory_server ({state.get('scheduling', '?')})", rate, result,
                 f"{state.get('missed_ticks', '?')} (whole run)")
+            if ceiling:
+                print(f"| bare tick loop, nothing to do, at the same time | {rate:g} | "
+                      f"{ceiling['delivered']:.1f} | {ceiling['missed']} | - | - | - | - | - |")
         plain = subprocess.Popen([sys.executable, "-c", PLAIN_TIMER, str(rate)])
         try:
             result = measure(node, "/plain_timer/joint_setpoints", plain, rate, args.seconds)

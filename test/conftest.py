@@ -32,13 +32,15 @@ def ros():
     rclpy.try_shutdown()
 
 
-def start_server(name="trajectory_server", **parameters):
-    """The node in its own process, with -p name:=value parameters."""
+def start_server(name="trajectory_server", *, new_session=False, **parameters):
+    """The node in its own process, with -p name:=value parameters; `new_session`: in a process
+    group of its own (with its recording process), so that a test can kill both."""
     args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-r", f"__node:={name}"]
     for key, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         args += ["-p", f"{key}:={text}"]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=new_session)
 
 
 def stop_server(process):

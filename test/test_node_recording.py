@@ -16,10 +16,11 @@ from trajectory_server.recording import read_recording
 J1, J2 = "panda_joint1", "panda_joint2"
 
 
-def recorded_run(ros, path, goals, stop=signal.SIGINT):
+def recorded_run(ros, path, goals, stop=signal.SIGINT, group=False):
     """Start a recording node, send `goals` (joints, positions, times) one after the other, stop
-    it with `stop`; returns the final statuses."""
-    process = start_server(record=True, record_path=str(path))
+    it with `stop` (sent to its process group, the recording process too, if `group`); returns
+    the final statuses."""
+    process = start_server(record=True, record_path=str(path), new_session=group)
     h = Harness(ros)
     finals = []
     try:
@@ -33,7 +34,10 @@ def recorded_run(ros, path, goals, stop=signal.SIGINT):
             stop_server(process)
         else:
             time.sleep(1.5)  # chunks close every 0.5 s: let one close after the last goal
-            process.send_signal(stop)
+            if group:
+                os.killpg(process.pid, stop)
+            else:
+                process.send_signal(stop)
             process.wait(timeout=10)
     return finals
 
@@ -71,9 +75,9 @@ def test_sigterm_closes_the_file_complete(ros, tmp_path):
         assert reader.message_count > 50
 
 
-def test_kill_9_leaves_all_but_the_last_second_readable(ros, tmp_path):
+def test_kill_9_of_node_and_writer_leaves_all_but_the_last_second_readable(ros, tmp_path):
     path = tmp_path / "killed.mcap"
-    recorded_run(ros, path, [([J1], [[0.3]], [0.5])], stop=signal.SIGKILL)
+    recorded_run(ros, path, [([J1], [[0.3]], [0.5])], stop=signal.SIGKILL, group=True)
     recording = read_recording(path)
     assert recording.truncated
     statuses = [{kv.key: kv.value for kv in m.message.values} for m in recording.on("/status")]
@@ -83,6 +87,21 @@ def test_kill_9_leaves_all_but_the_last_second_readable(ros, tmp_path):
                             timeout=60)
     assert "TRUNCATED" in result.stdout.upper()
     assert result.returncode == 0, result.stdout
+
+
+def test_kill_9_of_the_node_alone_leaves_a_complete_file(ros, tmp_path):
+    """Its recording process sees the pipe close and finishes the file."""
+    path = tmp_path / "killed.mcap"
+    recorded_run(ros, path, [([J1], [[0.3]], [0.5])], stop=signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while read_recording(path).truncated and time.monotonic() < deadline:
+        time.sleep(0.1)
+    recording = read_recording(path)
+    assert not recording.truncated
+    statuses = [{kv.key: kv.value for kv in m.message.values} for m in recording.on("/status")]
+    assert any(s["event"] == "succeeded" for s in statuses)
+    report = check(path, {"max_missed_ticks": 10**6})
+    assert report.passed, report.format()
 
 
 def test_a_write_error_is_reported_and_the_node_streams_on(ros, tmp_path):

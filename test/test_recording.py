@@ -3,6 +3,7 @@
 reads of files cut off by kill -9, and write errors that reach on_error instead of the caller.
 No ROS node or DDS: messages are made directly and written at made-up times."""
 
+import os
 import pathlib
 import signal
 import subprocess
@@ -17,13 +18,14 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader, AnyReaderError
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from trajectory_server.recording import (CHUNK_PERIOD, DEFINITION_SEPARATOR, Recorder,
                                          RecordingError, _dependencies, default_path,
-                                         message_definition, read_recording)
+                                         message_definition, read_recording, serialize)
 
 T0 = 1_700_000_000_000_000_000  # ns
 PARAMETERS = {"robot": "panda", "rate_hz": 100.0, "max_velocity": [2.175] * 4 + [2.61] * 3,
@@ -288,27 +290,54 @@ WRITER = textwrap.dedent("""\
     """)
 
 
-def test_kill_9_leaves_all_but_the_last_second_readable(tmp_path):
+def _killed_writer(tmp_path, whole_group):
+    """Run WRITER for 2.5 s, then kill -9 it (with its writer process if `whole_group`);
+    returns the file, the first log time and the log time 2.5 s in."""
     path = tmp_path / "killed.mcap"
     child = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE,
-                             text=True)
+                             text=True, start_new_session=True)
     try:
         first_ns = int(child.stdout.readline())
         ready_ns = int(child.stdout.readline())  # 2.5 s of writing
     finally:
-        child.send_signal(signal.SIGKILL)
+        if whole_group:
+            os.killpg(child.pid, signal.SIGKILL)
+        else:
+            child.send_signal(signal.SIGKILL)
         child.wait()
-    recording = read_recording(path)
-    assert recording.truncated
+    return path, first_ns, ready_ns
+
+
+def _assert_none_missing(recording, first_ns, ready_ns):
     times = [m.log_time for m in recording.messages]
     assert times[0] == first_ns
     # chunks close every CHUNK_PERIOD of wall time; 0.5 s more for a stalled VM
     assert times[-1] >= ready_ns - (CHUNK_PERIOD + 0.5) * 1e9
     positions = [m.message.position[0] for m in recording.messages]
     assert positions == pytest.approx(np.arange(len(positions)) * 1e-3)  # none missing
+
+
+def test_kill_9_of_both_processes_leaves_all_but_the_last_second_readable(tmp_path):
+    path, first_ns, ready_ns = _killed_writer(tmp_path, whole_group=True)
+    recording = read_recording(path)
+    assert recording.truncated
+    _assert_none_missing(recording, first_ns, ready_ns)
     with pytest.raises(AnyReaderError):
         with AnyReader([path]) as reader:
             list(reader.messages())
+
+
+def test_kill_9_of_the_recording_process_leaves_a_complete_file(tmp_path):
+    """The writer process sees its pipe close and finishes the file: summary and footer."""
+    path, first_ns, ready_ns = _killed_writer(tmp_path, whole_group=False)
+    deadline = time.monotonic() + 10
+    while read_recording(path).truncated and time.monotonic() < deadline:
+        time.sleep(0.1)
+    recording = read_recording(path)
+    assert not recording.truncated
+    _assert_none_missing(recording, first_ns, ready_ns)
+    with AnyReader([path]) as reader:  # indexed: it needs the summary
+        assert reader.message_count == len(recording.messages)
 
 
 def test_write_error_goes_to_on_error(tmp_path):
@@ -372,28 +401,25 @@ def test_not_mcap_raises_recording_error(tmp_path):
         read_recording(path)
 
 
-def test_write_never_blocks_on_a_slow_disk(tmp_path, monkeypatch):
-    """write() only queues: with the writer thread slowed to 50 ms a message, 1000 writes
-    still take a few milliseconds (the writer is sped up again before close drains it)."""
-    import trajectory_server.recording as recording_module
-    serialize = recording_module.serialize
-
-    def slow_serialize(msg):
-        time.sleep(0.05)
-        return serialize(msg)
-
-    monkeypatch.setattr(recording_module, "serialize", slow_serialize)
+def test_write_never_blocks_on_a_stalled_writer(tmp_path):
+    """write() only queues: with the writer process stopped (SIGSTOP), 2000 writes still take a
+    few milliseconds, though the pipe to it fills up; once it goes on, every one is written."""
     recorder = Recorder(tmp_path / "slow.mcap", {})
     recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
-    messages = [setpoint(k) for k in range(1000)]
-    began = time.perf_counter()
-    for k, msg in enumerate(messages):
-        recorder.write("/ts/joint_setpoints", msg, T0 + k, T0 + k)
-    spent = time.perf_counter() - began
-    monkeypatch.setattr(recording_module, "serialize", serialize)
+    messages = [serialize_message(setpoint(k)) for k in range(2000)]  # ~200 kB: > a pipe
+    os.kill(recorder._process.pid, signal.SIGSTOP)
+    try:
+        began = time.perf_counter()
+        for k, data in enumerate(messages):
+            recorder.write("/ts/joint_setpoints", data, T0 + k, T0 + k)
+        spent = time.perf_counter() - began
+        time.sleep(0.2)  # the feeding thread is now blocked on the full pipe
+    finally:
+        os.kill(recorder._process.pid, signal.SIGCONT)
     recorder.close()
-    assert spent < 0.5  # 1000 * 50 ms = 50 s if write() waited for the writer
-    assert len(read_recording(recorder.path).messages) == 1000
+    assert spent < 0.5
+    recording = read_recording(recorder.path)
+    assert [m.data for m in recording.messages] == [serialize(setpoint(k)) for k in range(2000)]
 
 
 def written_setpoints(written, suffix="/joint_setpoints"):
@@ -479,7 +505,6 @@ def test_table_of_a_cut_file_reads_to_its_last_complete_chunk(tmp_path):
 def test_messages_outside_chunks_go_to_the_table(tmp_path):
     """An unchunked file (not what the Recorder writes, but valid MCAP)."""
     from mcap.writer import Writer
-    from trajectory_server.recording import message_definition, serialize
     path = tmp_path / "flat.mcap"
     with open(path, "wb") as stream:
         writer = Writer(stream, use_chunking=False)

@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from geometry_msgs.msg import PoseStamped
@@ -635,10 +636,14 @@ class TrajectoryServer(Node):
                      detail=str(error))
 
     def _publish(self, publisher, msg):
-        publisher.publish(msg)
-        if self._recorder is not None:
-            now = self._now_ns()
-            self._recorder.write(publisher.topic_name, msg, now, now)
+        """Publish, and record what was published: serialized once, for both."""
+        if self._recorder is None:
+            publisher.publish(msg)
+            return
+        data = serialize_message(msg)
+        publisher.publish(data)
+        now = self._now_ns()
+        self._recorder.write(publisher.topic_name, data, now, now)
 
 
 def main(args=None):

@@ -11,8 +11,8 @@ On top of that, one metadata record named ``trajectory_server`` holds the node's
 Messages are serialized with rclpy and trimmed to their exact CDR size: rclpy appends padding
 after a trailing empty float64 sequence (JointState with ``effort=[]``), which rosbags rejects.
 
-Writing happens in a background thread fed by a queue, so `Recorder.write` never blocks the
-caller. A chunk is closed at most CHUNK_PERIOD after its first message, by the wall clock or by
+Writing happens in a process of the recorder's, fed through a pipe, so `Recorder.write` never
+blocks the caller and the writing never holds its GIL. A chunk is closed at most CHUNK_PERIOD after its first message, by the wall clock or by
 log time, so after a kill -9 everything but the last fraction of a second stays readable by a
 streaming reader such as `read_recording` (indexed readers need the summary of a closed file).
 Times are integer nanoseconds.
@@ -21,12 +21,16 @@ Times are integer nanoseconds.
 import datetime
 import importlib
 import io
+import json
 import math
 import os
 import pathlib
 import queue
 import re
+import select
+import signal
 import struct
+import subprocess
 import sys
 import threading
 import time
@@ -52,9 +56,8 @@ METADATA_NAME = "trajectory_server"
 CHUNK_PERIOD = 0.5
 """Seconds: the longest a chunk stays open, by the wall clock and by log time."""
 WRITE_BATCH_PERIOD = 0.02
-"""Seconds the writer thread waits once it has drained the queue, so that at 1 kHz it wakes
-~50 times a second with a batch, rather than once per message (on 2 cores each wake-up competes
-with the setpoint thread)."""
+"""Seconds the thread that feeds the writer process waits once it has drained the queue, so that
+at 1 kHz it wakes ~50 times a second with a batch, rather than once per message."""
 CHUNK_SIZE = 768 * 1024
 """Bytes (uncompressed): a chunk is also closed when it grows past this (rosbag2's default)."""
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -66,7 +69,6 @@ _CDR_SIZES = {"boolean": 1, "octet": 1, "char": 1, "int8": 1, "uint8": 1, "int16
               "double": 8}
 _CDR_HEADER = 4  # the encapsulation header before the CDR body, bytes
 _DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE
-_CLOSE = object()
 
 
 class RecordingError(ValueError):
@@ -169,14 +171,18 @@ def _field_end(value, slot, offset):
     return offset
 
 
-def serialize(msg):
-    """CDR bytes of a message, exactly as long as its CDR encoding (rclpy's padding cut off)."""
-    data = serialize_message(msg)
+def _exact(data, msg):
+    """`data`, rclpy's CDR bytes of `msg`, cut to the exact length of its CDR encoding."""
     size = _CDR_HEADER + _cdr_end(msg, 0)
     if size > len(data):
         raise RecordingError(f"{type_name(type(msg))}: computed CDR size {size} exceeds rclpy's "
                              f"{len(data)} bytes")
     return data[:size]
+
+
+def serialize(msg):
+    """CDR bytes of a message, exactly as long as its CDR encoding (rclpy's padding cut off)."""
+    return _exact(serialize_message(msg), msg)
 
 
 # --- QoS and parameters ------------------------------------------------------------------------
@@ -223,14 +229,20 @@ def default_path():
 
 
 class Recorder:
-    """Writes messages to an MCAP file from a background thread.
+    """Writes messages to an MCAP file from a writer process of its own.
 
     `path`: the file to write (it must not exist yet: a recording is never overwritten), or an
     existing directory (or a path ending in '/') to create trajectory_server_<UTC timestamp>.mcap
     in; missing parent directories are created. `parameters`: name -> Python value, stored as the
-    `trajectory_server` metadata record. `on_error(exc)` is called once, from the writer thread,
-    if opening or writing the file fails (not writable, disk full); recording then stops and
-    later writes are dropped. Nothing raises into the caller for such errors.
+    `trajectory_server` metadata record. `on_error(exc)` is called once, from a thread of the
+    recorder's, if opening or writing the file fails (not writable, disk full); recording then
+    stops and later writes are dropped. Nothing raises into the caller for such errors.
+
+    `write` only queues. A thread of the caller's hands the queue to the writer process in
+    batches through a pipe; the process trims, frames, compresses and writes, so none of that
+    holds the caller's GIL (at 1 kHz it would delay the setpoint thread). The writer ignores
+    SIGINT and SIGTERM and closes the file complete when the recorder is closed, or when the
+    caller dies (its end of the pipe closes, e.g. on kill -9).
     """
 
     def __init__(self, path, parameters, on_error=None):
@@ -239,41 +251,57 @@ class Recorder:
             path = path / _timestamp_name()
         self.path = path
         self.error = None  # the exception that stopped the recording, if any
-        self._metadata = {name: parameter_yaml(value) for name, value in parameters.items()}
         self._on_error = on_error
-        self._topics = set()
+        self._channels = {}  # topic -> channel number in the frames
         self._queue = queue.SimpleQueue()
         self._accepting = True
-        self._thread = threading.Thread(target=self._run, name="trajectory_server-recorder",
-                                        daemon=True)
-        self._thread.start()
+        self._failed = threading.Lock()
+        self._process = subprocess.Popen(
+            [sys.executable, "-c", "from trajectory_server.recording import writer_process; "
+                                   "writer_process()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._queue.put(_frame(_OPEN, json.dumps({
+            "path": str(path), "library": f"trajectory_server/{__version__}",
+            "metadata": {name: parameter_yaml(value)
+                         for name, value in parameters.items()}}).encode()))
+        self._threads = [threading.Thread(target=target, name=f"trajectory_server-recorder-{n}",
+                                          daemon=True)
+                         for n, target in (("feed", self._feed), ("watch", self._watch))]
+        for thread in self._threads:
+            thread.start()
 
     def add_topic(self, topic, msg_type, qos):
         """Register a channel for `topic` with messages of class `msg_type` (e.g.
         sensor_msgs.msg.JointState) offered with the rclpy QoSProfile `qos`. Raises
         RecordingError if the type's .msg definition cannot be found, ValueError if the topic
         was added before."""
-        if topic in self._topics:
+        if topic in self._channels:
             raise ValueError(f"topic {topic!r} was already added to the recorder")
         definition_text = message_definition(msg_type)
-        self._topics.add(topic)
-        self._queue.put(_Topic(topic, type_name(msg_type), definition_text, qos_yaml(qos)))
+        self._channels[topic] = len(self._channels)
+        self._queue.put(_frame(_TOPIC, json.dumps({
+            "topic": topic, "type": type_name(msg_type), "definition": definition_text,
+            "qos": qos_yaml(qos)}).encode()))
 
     def write(self, topic, msg, log_time_ns, publish_time_ns):
-        """Queue `msg` (not to be modified afterwards) on a registered topic; never blocks.
-        Times: integer nanoseconds."""
+        """Queue `msg` on a registered topic: a message (not to be modified afterwards) or its
+        CDR bytes as rclpy serializes them; never blocks. Times: integer nanoseconds."""
         if not self._accepting:
             return
-        if topic not in self._topics:
+        channel = self._channels[topic] if topic in self._channels else None
+        if channel is None:
             raise KeyError(f"topic {topic!r} was not added to the recorder")
-        self._queue.put((topic, msg, int(log_time_ns), int(publish_time_ns)))
+        data = msg if isinstance(msg, bytes) else serialize_message(msg)
+        self._queue.put(_frame(_MESSAGE, _MESSAGE_FRAME.pack(
+            channel, int(log_time_ns), int(publish_time_ns)) + data))
 
     def close(self):
         """Write what is queued, then the summary and footer, and close the file."""
         if self._accepting:
             self._accepting = False
             self._queue.put(_CLOSE)
-        self._thread.join()
+        for thread in self._threads:
+            thread.join()
 
     def __enter__(self):
         return self
@@ -281,69 +309,159 @@ class Recorder:
     def __exit__(self, *exc_info):
         self.close()
 
-    def _run(self):
-        stream = None
+    def _feed(self):
+        """Hand the queue to the writer process in batches, WRITE_BATCH_PERIOD apart."""
+        pipe = self._process.stdin
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            stream = open(self.path, "xb")
-            writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-            writer.start(profile="ros2", library=f"trajectory_server/{__version__}")
-            writer.add_metadata(METADATA_NAME, self._metadata)
-            writer.flush()
-            self._write_loop(writer)
-            writer.finish()
-            stream.close()
-        except Exception as exc:  # any failure stops the recording, never the caller
-            self._accepting = False
-            self.error = exc
-            if stream is not None:
-                try:
-                    stream.close()
-                except OSError:
-                    pass
-            if self._on_error is not None:
-                self._on_error(exc)
-
-    def _write_loop(self, writer):
-        channels = {}  # topic -> channel id
-        schemas = {}   # type name -> schema id
-        opened = None  # (monotonic seconds, log time ns) of the open chunk's first message
-        while True:
-            timeout = None if opened is None else max(
-                0.0, opened[0] + CHUNK_PERIOD - time.monotonic())
+            while True:
+                frames = [self._queue.get()]
+                while not self._queue.empty():
+                    frames.append(self._queue.get())
+                closing = _CLOSE in frames
+                pipe.write(b"".join(frames[:frames.index(_CLOSE)] if closing else frames))
+                pipe.flush()
+                if closing:
+                    break
+                time.sleep(WRITE_BATCH_PERIOD)
+        except OSError:  # the writer process has ended: _watch says why
+            pass
+        finally:
             try:
-                item = self._queue.get(timeout=timeout)
-            except queue.Empty:
-                item = None
-            if item is _CLOSE:
+                pipe.close()
+            except OSError:
+                pass
+
+    def _watch(self):
+        """Follow the writer process: an error it reports, or its unexpected end."""
+        for line in self._process.stdout:
+            event = json.loads(line)
+            if "error" in event:
+                self._fail(_rebuilt_error(event["error"]))
+        code = self._process.wait()
+        if code:
+            self._fail(RecordingError(f"the recording process ended with exit code {code}"))
+
+    def _fail(self, error):
+        with self._failed:
+            if self.error is not None:
                 return
-            log_time = None
-            if isinstance(item, _Topic):
-                if item.type not in schemas:
-                    schemas[item.type] = writer.register_schema(item.type, "ros2msg",
-                                                                item.definition.encode())
-                channels[item.topic] = writer.register_channel(
-                    item.topic, "cdr", schemas[item.type], {"offered_qos_profiles": item.qos})
-            elif item is not None:
-                topic, msg, log_time, publish_time = item
-                writer.add_message(channels[topic], log_time, serialize(msg), publish_time)
-                if opened is None:
-                    opened = (time.monotonic(), log_time)
-                if self._queue.empty():  # drained: let a batch gather (fewer wake-ups)
-                    time.sleep(WRITE_BATCH_PERIOD)
-            if opened is not None and (
-                    time.monotonic() - opened[0] >= CHUNK_PERIOD
-                    or (log_time is not None and log_time - opened[1] >= CHUNK_PERIOD * 1e9)):
-                writer.flush()
-                opened = None
+            self._accepting = False
+            self.error = error
+        if self._on_error is not None:
+            self._on_error(error)
 
 
-class _Topic(NamedTuple):
-    """A channel to register, as queued for the writer thread."""
-    topic: str
-    type: str
-    definition: str
-    qos: str
+_OPEN, _TOPIC, _MESSAGE = 1, 2, 3
+_FRAME = struct.Struct("<BI")               # kind, payload length
+_MESSAGE_FRAME = struct.Struct("<HQQ")      # channel number, log time, publish time
+_CLOSE = object()
+
+
+def _frame(kind, payload):
+    return _FRAME.pack(kind, len(payload)) + payload
+
+
+def _error_fields(exc):
+    if isinstance(exc, OSError) and exc.errno is not None:
+        return {"errno": exc.errno, "strerror": exc.strerror, "filename": exc.filename}
+    return {"message": str(exc)}
+
+
+def _rebuilt_error(fields):
+    """The writer process's exception, as it reported it: an OSError (of the subclass its
+    errno gives, e.g. FileExistsError) or a RecordingError."""
+    if "errno" in fields:
+        return OSError(fields["errno"], fields["strerror"], fields["filename"])
+    return RecordingError(fields["message"])
+
+
+class _Frames:
+    """The frames on a pipe: next(timeout) gives (kind, payload), None on timeout, or raises
+    EOFError when the pipe is closed."""
+
+    def __init__(self, fd):
+        self.fd, self.buffer = fd, bytearray()
+
+    def next(self, timeout):
+        while True:
+            if len(self.buffer) >= _FRAME.size:
+                kind, length = _FRAME.unpack_from(self.buffer)
+                end = _FRAME.size + length
+                if len(self.buffer) >= end:
+                    payload = bytes(self.buffer[_FRAME.size:end])
+                    del self.buffer[:end]
+                    return kind, payload
+            if not select.select([self.fd], [], [], timeout)[0]:
+                return None
+            data = os.read(self.fd, 1 << 16)
+            if not data:
+                raise EOFError
+            self.buffer += data
+
+
+def writer_process():
+    """The writer process's main: frames from stdin, events (one JSON line each) to stdout."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the node closes us, or its pipe does
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    frames = _Frames(sys.stdin.fileno())
+    stream = None
+    try:
+        _, payload = frames.next(None)
+        opening = json.loads(payload)
+        path = pathlib.Path(opening["path"])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stream = open(path, "xb")
+        writer = Writer(stream, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library=opening["library"])
+        writer.add_metadata(METADATA_NAME, opening["metadata"])
+        writer.flush()
+        _write_frames(frames, writer)
+        writer.finish()
+        stream.close()
+    except Exception as exc:  # any failure stops the recording, never the node
+        print(json.dumps({"error": _error_fields(exc)}), flush=True)
+        if stream is not None:
+            try:
+                stream.close()
+            except OSError:
+                pass
+
+
+def _write_frames(frames, writer):
+    """Topics and messages until the pipe closes; a chunk is closed CHUNK_PERIOD after its first
+    message, by the wall clock or by log time."""
+    channels = {}  # channel number -> (MCAP channel id, message class)
+    schemas = {}   # type name -> schema id
+    opened = None  # (monotonic seconds, log time ns) of the open chunk's first message
+    while True:
+        timeout = None if opened is None else max(
+            0.0, opened[0] + CHUNK_PERIOD - time.monotonic())
+        try:
+            frame = frames.next(timeout)
+        except EOFError:
+            return
+        log_time = None
+        if frame is not None and frame[0] == _TOPIC:
+            topic = json.loads(frame[1])
+            if topic["type"] not in schemas:
+                schemas[topic["type"]] = writer.register_schema(
+                    topic["type"], "ros2msg", topic["definition"].encode())
+            channels[len(channels)] = (writer.register_channel(
+                topic["topic"], "cdr", schemas[topic["type"]],
+                {"offered_qos_profiles": topic["qos"]}), message_class(topic["type"]))
+        elif frame is not None:
+            number, log_time, publish_time = _MESSAGE_FRAME.unpack_from(frame[1])
+            channel, cls = channels[number]
+            data = frame[1][_MESSAGE_FRAME.size:]
+            writer.add_message(channel, log_time, _exact(data, deserialize_message(data, cls)),
+                               publish_time)
+            if opened is None:
+                opened = (time.monotonic(), log_time)
+        if opened is not None and (
+                time.monotonic() - opened[0] >= CHUNK_PERIOD
+                or (log_time is not None and log_time - opened[1] >= CHUNK_PERIOD * 1e9)):
+            writer.flush()
+            opened = None
 
 
 # --- reading -----------------------------------------------------------------------------------
