@@ -147,7 +147,9 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
                     start_acceleration=start_acceleration if method == "quintic" else None)
 
     parts = []
-    others = np.setdiff1d(np.arange(len(all_joint_names)), index)
+    left_out = np.ones(len(all_joint_names), dtype=bool)
+    left_out[index] = False
+    others = np.flatnonzero(left_out)
     if len(others) and np.any(v0[others] != 0):
         parts.append(Part(start, others, stop(q0[others], v0[others],
                                               limits.acceleration[others])))
