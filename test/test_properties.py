@@ -260,6 +260,82 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
         assert np.all(ratio >= expected * (1 - 1e-12))
 
 
+def awkward_polynomials(rng, degree, count):
+    """Random polynomials on [0, 1] of the given degree, ascending, with some whose derivative has
+    a double root inside, a root at an end, a nearly vanishing leading term, or is 0."""
+    b = rng.normal(size=(count, degree + 1)) * rng.uniform(0.01, 100, size=(count, 1))
+    if degree >= 3:  # p' = (x - r)^2 (x - s) or, degree 3, (x - r)^2
+        for row in b[:count // 4]:
+            r, s = rng.uniform(-0.2, 1.2, 2)
+            slope = np.polynomial.polynomial.polyfromroots([r, r, s][:degree - 1])
+            row[1:] = slope / np.arange(1, degree + 1) * row[-1]
+    if degree >= 2:
+        b[count // 4: count // 3, -1] *= 1e-13
+        b[count // 3: count // 2, 1] = 0.0  # p'(0) = 0
+    b[-1, 1:] = 0.0
+    return b
+
+
+@pytest.mark.parametrize("degree", range(5))
+@pytest.mark.parametrize("seed", range(4))
+def test_peak_abs_is_the_largest_value_on_the_segment(degree, seed):
+    """The scalar exact solver against an independent one (numpy's companion-matrix roots of p',
+    polished by Newton steps, every root's real part clipped into [0, 1]: any point there bounds
+    the peak from below, and the real roots are among them), and never below a dense sampling,
+    on [0, h] with h != 1."""
+    from trajectory_server.polynomial import peak_abs
+    rng = np.random.default_rng(seed)
+    b = awkward_polynomials(rng, degree, 200)
+    h = rng.uniform(0.1, 3.0, size=200)
+    coeffs = b / h[:, None] ** np.arange(degree + 1)
+    x = np.linspace(0.0, 1.0, 2001)
+    for row, peak in zip(b, peak_abs(coeffs, h)):
+        p = np.polynomial.Polynomial(row)
+        roots = p.deriv().roots() if degree >= 2 and np.any(row[2:]) else []
+        inside = np.real(roots)
+        for _ in range(3):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                step = p.deriv()(inside) / p.deriv(2)(inside)
+            inside = np.where(np.isfinite(step), inside - step, inside)
+        inside = np.clip(inside, 0.0, 1.0)
+        reference = np.abs(p(np.array([0.0, 1.0, *inside]))).max()
+        assert peak == pytest.approx(reference, rel=1e-9, abs=1e-12 * np.abs(row).max())
+        assert peak >= np.abs(p(x)).max() * (1 - 1e-12)
+
+
+@pytest.mark.parametrize("degree", (3, 4))
+@pytest.mark.parametrize("seed", range(10))
+def test_largest_peaks_agrees_with_solving_every_segment(degree, seed):
+    """largest_peaks (bounds as a filter, exact solves in order of the upper bound) gives each
+    joint's largest exact peak and its first segment, with exact and near ties between segments."""
+    from trajectory_server.polynomial import largest_peaks, peak_abs, peak_bounds
+    rng = np.random.default_rng(seed)
+    coeffs = rng.normal(size=(40, 3, degree + 1))
+    h = rng.uniform(0.2, 2.0, size=(40, 3))
+    coeffs[7], h[7] = coeffs[3], h[3]                    # exact ties: the first segment counts
+    coeffs[9] = coeffs[5] * (1 + (-1) ** seed * 1e-13)   # near ties either way
+    h[9] = h[5]
+    exact = peak_abs(coeffs, h)
+    for joint in range(3):  # the largest peak tied, exactly and nearly, by a later segment
+        best = int(np.argmax(exact[:, joint]))
+        other = (best + 1 + seed) % 40
+        coeffs[other, joint] = coeffs[best, joint] * (1.0 if seed % 3 == 0 else 1 + 1e-13)
+        h[other, joint] = h[best, joint]
+    exact = peak_abs(coeffs, h)
+    peak, segment = largest_peaks(coeffs, h, peak_bounds(coeffs, h), 0.0)
+    np.testing.assert_array_equal(peak, exact.max(axis=0))
+    np.testing.assert_array_equal(segment, exact.argmax(axis=0))
+
+
+def test_on_limit_reject_names_the_first_of_equal_peaks():
+    """Segments with the same exact peak: the first segment, then the first joint, is named."""
+    q = np.array([[0.0, 0.0], [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0]])
+    for method in POLYNOMIAL:
+        with pytest.raises(TrajectoryError) as error:
+            plan(q, [0, 1, 2, 3, 4], method=method, max_velocity=0.5, on_limit="reject")
+        assert (error.value.index, error.value.joint) == (0, 0)
+
+
 @pytest.mark.parametrize("method", POLYNOMIAL)
 @pytest.mark.parametrize("synchronize", [True, False])
 @pytest.mark.parametrize("seed", range(6))

@@ -37,8 +37,8 @@ import numpy as np
 from . import lspb
 from .errors import TrajectoryError
 from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
-                         heuristic_via_velocities, peak_abs, peak_bounds, quintic_coefficients,
-                         spline_via_velocities)
+                         heuristic_via_velocities, largest_peaks, peak_bounds,
+                         quintic_coefficients, spline_via_velocities)
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
@@ -78,8 +78,7 @@ class Trajectory:
 
     @cached_property
     def _peaks(self):
-        velocity, acceleration = self._polynomial.peaks()
-        return velocity.max(axis=0), acceleration.max(axis=0)
+        return self._polynomial.peaks()
 
     @property
     def peak_velocity(self):
@@ -366,25 +365,20 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
 # --- the methods: each builds a candidate for knot durations (N-1, J) and a time stretch (J,) ----
 
 class _Candidate:
-    """One build for given durations: the knots it passes and when, its exact peaks per segment
-    and per joint, for LSPB how its blends fit, and how to make its PiecewisePolynomial once it is
-    chosen (polynomial methods: and how to stretch it, `stretched`)."""
+    """One build for given durations: the knots it passes and when, where its exact peaks are
+    largest against a limit, for LSPB how its blends fit, and how to make its PiecewisePolynomial
+    once it is chosen (polynomial methods: and how to stretch it, `stretched`)."""
 
-    def __init__(self, knot_positions, knot_times, peaks, limit_ratio, make_polynomial,
+    def __init__(self, knot_positions, knot_times, worst, limit_ratio, make_polynomial,
                  blend_stretch=None, raise_if_infeasible=None, stretched=None):
         self.knot_positions = knot_positions
         self.knot_times = knot_times
-        self._peaks = peaks                           # () -> |v|, |a| peaks, (segments, J) each
+        self.worst = worst  # (0 velocity or 1 acceleration, limit (J,)) -> segment, joint, peak
         self.limit_ratio = limit_ratio                # (v_max, a_max, synchronize) -> (J,)
         self.make_polynomial = make_polynomial
         self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
         self.stretched = stretched                    # polynomials: (k (J,)) -> time stretched by k
-
-    @cached_property
-    def peaks(self):
-        return self._peaks()
-
 
 
 class _Polynomial:
@@ -413,8 +407,15 @@ class _Polynomial:
             velocity = derivative(coeffs)
             return velocity, derivative(velocity)
 
-        def peaks():
-            return tuple(peak_abs(c, h) for c in derivatives())
+        def worst(which, limit):
+            """The largest exact peak against limit (J,): its segment, joint and value, the first
+            in (segment, joint) order on ties."""
+            coeffs = derivatives()[which]
+            bounds = peak_bounds(coeffs, h)
+            with np.errstate(invalid="ignore"):  # inf * 0 where a limit is infinite: NaN floor
+                floor = limit * (bounds[1] / limit).max()
+            peak, segment = largest_peaks(coeffs, h, bounds, floor)
+            return _first_largest(peak / limit, segment, peak)
 
         def stretched(k):
             """The same path in time stretched by k (J,): coefficients a_i / k^i (so velocities
@@ -422,7 +423,7 @@ class _Polynomial:
             return self._candidate(coeffs * (1.0 / k[:, None]) ** np.arange(coeffs.shape[-1]),
                                    h * k, knot_times * k)
 
-        return _Candidate(self.q, knot_times, peaks,
+        return _Candidate(self.q, knot_times, worst,
                           lambda *limits: _peak_ratio(*derivatives(), h, *limits),
                           lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
 
@@ -468,10 +469,16 @@ class _LSPB:
             breaks, coeffs = _constant_acceleration_pieces(q[0], v0, durations, acc)
             return PiecewisePolynomial.from_joints(breaks, coeffs, q[-1])
 
-        def peaks():
-            return np.abs(b.velocities), np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
+        def worst(which, limit):
+            """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
+            peak = np.abs(b.velocities) if which == 0 else \
+                np.where(b.blend_times > 0, np.abs(b.accelerations), 0.0)
+            excess = peak / limit
+            segment = excess.argmax(axis=0)
+            joints = np.arange(len(limit))
+            return _first_largest(excess[segment, joints], segment, peak[segment, joints])
 
-        return _Candidate(q, _knot_times(h), peaks,
+        return _Candidate(q, _knot_times(h), worst,
                           lambda v_max, a_max, _: np.abs(b.velocities).max(axis=0) / v_max,
                           make_polynomial, stretch,
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
@@ -544,54 +551,47 @@ def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
     joints if synchronize, (J,): exact where it exceeds 1 + _LIMIT_TOLERANCE; where it does not,
     an upper bound that does not either (the limits hold, by how much does not matter).
 
-    From `peak_bounds`, only the segments whose upper bound reaches the largest lower bound of
-    their joint (or of all joints), less a relative 1e-12 for rounding, and is not exact already,
-    can hold the maximum: only those are solved exactly (`peak_abs`).
+    From `peak_bounds`; where the upper bound exceeds 1 + _LIMIT_TOLERANCE, `largest_peaks`
+    solves the few segments that can reach the largest ratio the lower bounds (then the solved
+    peaks) already give, of velocity and acceleration together.
     """
-    quantities = []  # (coefficients, limit, power, upper ratio, lower ratio)
-    for coeffs, limit, power in ((velocity, v_max, 1.0), (acceleration, a_max, 0.5)):
-        upper, lower = peak_bounds(coeffs, h)
-        upper_ratio = (upper / limit) ** power
-        quantities.append((coeffs, limit, power, upper_ratio,
-                           upper_ratio if lower is upper else (lower / limit) ** power))
+    quantities = ((velocity, v_max, 1.0), (acceleration, a_max, 2.0))  # ratio**power = peak/limit
+    bounds = [peak_bounds(coeffs, h) for coeffs, _, _ in quantities]
 
-    def group_max(which):
-        if synchronize:
-            return max(float(q[which].max()) for q in quantities)
-        return np.maximum(*(q[which].max(axis=0) for q in quantities))
+    def ratio(which):
+        each = np.maximum(bounds[0][which] / v_max, np.sqrt(bounds[1][which] / a_max))
+        return np.full(len(v_max), each.max()) if synchronize else each.max(axis=0)
 
-    bound = group_max(3)
+    bound = ratio(0)
     over = bound > 1 + _LIMIT_TOLERANCE
-    if np.any(over):
-        floor = group_max(4)
-        ratio = np.where(over, floor, bound)
-        for coeffs, limit, power, upper, lower in quantities:
-            if upper is lower:
-                continue
-            rows = (upper >= floor * (1.0 - 1e-12)) & (upper > lower) & over
-            if rows.any():
-                segment, joint = np.nonzero(rows)
-                exact = (peak_abs(coeffs[segment, joint], h[segment, joint]) / limit[joint]) ** power
-                if synchronize:
-                    ratio = np.maximum(ratio, exact.max())
-                else:
-                    np.maximum.at(ratio, joint, exact)
-        bound = ratio
-    return np.broadcast_to(bound, v_max.shape)
+    if not over.any():
+        return bound
+    floor = np.where(over, ratio(1), np.inf)
+    for (coeffs, limit, power), quantity_bounds in zip(quantities, bounds):
+        peak, _ = largest_peaks(coeffs, h, quantity_bounds, limit * floor ** power)
+        joint_ratio = (peak / limit) ** (1.0 / power)
+        floor = np.fmax(floor, joint_ratio.max() if synchronize else joint_ratio)
+    return np.where(over, floor, bound)
+
+
+def _first_largest(excess, segment, peak):
+    """Of each joint's largest excess (J,) over a limit, in its first segment (J,), the largest,
+    the first in (segment, joint) order on ties: segment, joint, peak."""
+    joints = np.flatnonzero(excess == excess.max())
+    k = int(joints[np.argmin(segment[joints])])
+    return int(segment[k]), k, float(peak[k])
 
 
 def _raise_limit(candidate, v_max, a_max):
     """on_limit='reject': name the worst segment and joint, its peak and the limit."""
-    for quantity, peak, limit in zip(("velocity", "acceleration"), candidate.peaks,
-                                     (v_max, a_max)):
-        excess = peak / limit
-        if np.any(excess > 1 + _LIMIT_TOLERANCE):
-            i, k = (int(x) for x in np.unravel_index(np.argmax(excess), excess.shape))
+    for which, quantity, limit in ((0, "velocity", v_max), (1, "acceleration", a_max)):
+        i, k, peak = candidate.worst(which, limit)
+        if peak / limit[k] > 1 + _LIMIT_TOLERANCE:
             unit = "rad/s" if quantity == "velocity" else "rad/s^2"
             where = f"segment {i} (knots {i}->{i + 1})" if quantity == "velocity" or \
                 candidate.blend_stretch is None else f"knot {i}"
             raise TrajectoryError(
-                f"max_{quantity}: {where}, joint {k}: peak |{quantity}| {peak[i, k]:.6g} {unit} "
+                f"max_{quantity}: {where}, joint {k}: peak |{quantity}| {peak:.6g} {unit} "
                 f"exceeds the limit {limit[k]:.6g} {unit} (on_limit='reject')",
                 reason=f"{quantity}_limit", field=f"max_{quantity}", index=i, joint=k,
-                value=float(peak[i, k]), limit=float(limit[k]))
+                value=peak, limit=float(limit[k]))

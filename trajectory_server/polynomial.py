@@ -6,6 +6,7 @@ and seconds: ``c[..., k]`` multiplies ``(t - t_start)**k``. Arrays broadcast ove
 joints. numpy and scipy only; no ROS imports.
 """
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -105,64 +106,77 @@ def evaluate(coeffs, t):
     return value
 
 
-def _quadratic_roots(c0, c1, c2):
-    """Real roots of c2 x^2 + c1 x + c0 (NaN where none), by the cancellation-free formula
-    q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. As c2 -> 0 the first root
-    runs off to infinity and the second tends to the linear root -c0/c1, so no degree test is
-    needed. Returns (2, ...)."""
-    disc = c1 * c1 - 4.0 * c2 * c0
-    q = -0.5 * (c1 + np.copysign(np.sqrt(np.where(disc >= 0, disc, np.nan)), c1))
-    return np.stack([q / c2, c0 / q])
+def peak_abs(coeffs, h):
+    """Exact max |p(t)| on [0, h] of a few polynomials of degree <= 4, ascending coefficients
+    (..., D+1), h broadcastable to (...): (...), one polynomial at a time in floats.
 
-
-def _cubic_roots(c0, c1, c2, c3):
-    """Real roots of c3 x^3 + c2 x^2 + c1 x + c0, c3 != 0: (3, ...), NaN where fewer than three.
-
-    Depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
-    4p^3 + 27r^2 < 0, else the one real root by Cardano's formula with real cube roots. A Newton
-    step polishes them.
+    The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
+    c_k h^k) by `_peak_on_unit_interval`. The exact solver behind every peak; `peak_bounds` and
+    `largest_peaks` pick the few segments that need it.
     """
-    b, c, d = c2 / c3, c1 / c3, c0 / c3
-    p = c - b * b / 3.0
-    r = 2.0 * b * b * b / 27.0 - b * c / 3.0 + d
+    shape = coeffs.shape[:-1]
+    if coeffs.shape[-1] == 0:  # the derivative of a constant
+        return np.zeros(shape)
+    b = _unit_interval(coeffs, h)
+    return np.array([_peak_on_unit_interval(row) for row in b.T.tolist()]).reshape(shape)
+
+
+def _peak_on_unit_interval(b):
+    """max |p(x)| on [0, 1] of p(x) = sum_k b[k] x^k (a list): at x = 0, x = 1, or a real root
+    of p' inside (`_real_roots`)."""
+    slope = [k * b[k] for k in range(1, len(b))]
+    peak = max(abs(b[0]), abs(sum(b)))
+    for x in _real_roots(slope):
+        if 0.0 < x < 1.0:
+            value = 0.0
+            for coefficient in reversed(b):
+                value = value * x + coefficient
+            peak = max(peak, abs(value))
+    return peak
+
+
+def _real_roots(c):
+    """Real roots of sum_k c[k] x^k (a list, degree <= 3), in closed form.
+
+    Leading terms below 1e-12 of the largest are dropped: for p' = c on [0, 1] they move p by
+    less than that (and its value at an extremum only to second order). A quadratic by the
+    cancellation-free q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. A cubic
+    depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
+    r^2/4 + p^3/27 < 0, else the one by Cardano's formula with real cube roots; a Newton step
+    polishes them.
+    """
+    largest = max(map(abs, c), default=0.0)
+    while c and abs(c[-1]) <= 1e-12 * largest:
+        c = c[:-1]
+    if len(c) < 2:
+        return ()
+    if len(c) == 2:
+        return (-c[0] / c[1],)
+    if len(c) == 3:
+        c0, c1, c2 = c
+        disc = c1 * c1 - 4.0 * c2 * c0
+        if disc < 0.0:
+            return ()
+        q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))
+        return (q / c2, c0 / q) if q != 0.0 else (0.0,)
+    b, c1, d = c[2] / c[3], c[1] / c[3], c[0] / c[3]
+    p = c1 - b * b / 3.0
+    r = 2.0 * b * b * b / 27.0 - b * c1 / 3.0 + d
     disc = r * r / 4.0 + p * p * p / 27.0
-    three = disc < 0
-    m = 2.0 * np.sqrt(np.where(three, -p / 3.0, 0.0))
-    angle = np.arccos(np.clip(np.where(three, 3.0 * r / (p * m + (~three)), 0.0), -1.0, 1.0)) / 3.0
-    x = m * np.cos(angle - _THIRDS)
-    root = np.sqrt(np.where(three, 0.0, disc))
-    x[0] = np.where(three, x[0], np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root))
-    x[1:, ~three] = np.nan
-    x -= b / 3.0
-    step = (((x + b) * x + c) * x + d) / ((3.0 * x + 2.0 * b) * x + c)  # Newton, by Horner
-    return np.where(np.isfinite(step), x - step, x)
-
-
-_THIRDS = 2.0 * np.pi / 3.0 * np.arange(3)[:, None]
-
-
-def _stationary_points(b):
-    """Where p' = 0 for p of degree 2..4 on [0, 1], ascending coefficients as planes (D+1, S):
-    (D-1, S), each clipped into [0, 1] (0 where there is none: p(0) counts anyway).
-
-    A vertex, the roots of a quadratic, or of a cubic, in closed form. A leading term of p' below
-    1e-12 of its largest moves p by less than that on [0, 1] (and at an extremum its value only to
-    second order): those rows are quadratics.
-    """
-    d = len(b) - 1
-    slope = b[1:] * np.arange(1, d + 1)[:, None]
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        if d == 2:
-            x = -slope[:1] / slope[1]
-        elif d == 3:
-            x = _quadratic_roots(*slope)
-        else:
-            cubic = np.abs(slope[3]) > 1e-12 * np.abs(slope).max(axis=0)
-            x = np.full((3, b.shape[1]), np.nan)
-            x[:, cubic] = _cubic_roots(*slope[:, cubic])
-            if not cubic.all():
-                x[:2, ~cubic] = _quadratic_roots(*slope[:3, ~cubic])
-    return np.fmin(np.fmax(x, 0.0), 1.0)  # fmax: NaN -> 0
+    if disc < 0.0:
+        m = 2.0 * math.sqrt(-p / 3.0)
+        angle = math.acos(max(-1.0, min(1.0, 3.0 * r / (p * m)))) / 3.0
+        roots = [m * math.cos(angle - k * 2.0 * math.pi / 3.0) - b / 3.0 for k in range(3)]
+    else:
+        root = math.sqrt(disc)
+        roots = [math.cbrt(-r / 2.0 + root) + math.cbrt(-r / 2.0 - root) - b / 3.0]
+    for i, x in enumerate(roots):
+        slope = (3.0 * x + 2.0 * b) * x + c1
+        if slope != 0.0:
+            step = (((x + b) * x + c1) * x + d) / slope
+            if math.isfinite(step):
+                roots[i] = x - step
+    return roots
 
 
 def _unit_interval(coeffs, h):
@@ -177,27 +191,6 @@ def _unit_interval(coeffs, h):
         np.multiply(c[k], power, out=b[k])
         power = power * h
     return b
-
-
-def peak_abs(coeffs, h):
-    """Exact max |p(t)| on [0, h] of polynomials of degree <= 4, ascending coefficients (..., D+1).
-
-    The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
-    c_k h^k) by `_stationary_points`. Returns (...).
-    """
-    shape = coeffs.shape[:-1]
-    d = coeffs.shape[-1] - 1
-    if d < 0:  # the derivative of a constant
-        return np.zeros(shape)
-    peak = np.maximum(np.abs(coeffs[..., 0]), np.abs(evaluate(coeffs, h))).reshape(-1)
-    if d >= 2:
-        b = _unit_interval(coeffs, h)
-        x = _stationary_points(b)
-        value = b[d] * x + b[d - 1]
-        for k in range(d - 2, -1, -1):
-            value = value * x + b[k]
-        peak = np.maximum(peak, np.abs(value).max(axis=0))
-    return peak.reshape(shape)
 
 
 HULL_PIECES = 4
@@ -233,16 +226,49 @@ def peak_bounds(coeffs, h):
 
     upper: the largest |Bernstein coefficient| on HULL_PIECES pieces of [0, h] (the convex hull
     holds p); lower: the largest |p| at the pieces' ends. Where they are equal the bound is the
-    exact peak. Degree < 3: p' has a vertex at most, and solving is as cheap as bounding: the
-    exact peak, twice. coeffs (..., D+1), h broadcastable to (...).
+    exact peak. Degree <= 2: the ends and the vertex x = -c_1 / (2 c_2) (in x = t/h) give the
+    exact peak, returned as both. coeffs (..., D+1), h broadcastable to (...).
     """
-    d = coeffs.shape[-1] - 1
+    shape, d = coeffs.shape[:-1], coeffs.shape[-1] - 1
+    if d < 0:  # the derivative of a constant
+        return (np.zeros(shape),) * 2
+    b = _unit_interval(coeffs, h)
     if d < 3:
-        peak = peak_abs(coeffs, h)
-        return peak, peak
-    hull = np.abs(_hull_matrix(d).T @ _unit_interval(coeffs, h))  # (pieces (D+1), segments)
-    shape = coeffs.shape[:-1]
+        peak = np.maximum(np.abs(b[0]), np.abs(b.sum(axis=0)))
+        if d == 2:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = np.fmin(np.fmax(-0.5 * b[1] / b[2], 0.0), 1.0)  # fmax: NaN -> 0
+            np.maximum(peak, np.abs((b[2] * x + b[1]) * x + b[0]), out=peak)
+        return (peak.reshape(shape),) * 2
+    hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments)
     return hull.max(axis=0).reshape(shape), hull[_piece_ends(d)].max(axis=0).reshape(shape)
+
+
+def largest_peaks(coeffs, h, bounds, floor):
+    """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
+    first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
+
+    coeffs (M, J, D+1), h broadcastable to (M, J), bounds = peak_bounds(coeffs, h). Only a
+    segment whose upper bound reaches both floor and the largest |p| known for its joint (the
+    lower bounds, then the peaks solved so far), less a relative 1e-12 for rounding, can hold the
+    maximum; those are solved (`peak_abs`) in order of their upper bound, largest first.
+    """
+    upper, lower = bounds
+    peaks = lower.copy()
+    best = np.fmax(lower.max(axis=0), floor) * (1.0 - 1e-12)
+    segment, joint = np.nonzero((upper >= best) & (upper > lower))
+    if len(segment):
+        order = np.argsort(-upper[segment, joint], kind="stable")
+        segment, joint = segment[order], joint[order]
+        rows = _unit_interval(coeffs[segment, joint],
+                              np.broadcast_to(h, upper.shape)[segment, joint]).T.tolist()
+        best = best.tolist()
+        for s, k, u, row in zip(segment.tolist(), joint.tolist(),
+                                upper[segment, joint].tolist(), rows):
+            if u >= best[k]:  # NaN floors (0 peaks over infinite limits) solve nothing
+                peaks[s, k] = exact = max(peaks[s, k], _peak_on_unit_interval(row))
+                best[k] = max(best[k], exact * (1.0 - 1e-12))
+    return peaks.max(axis=0), peaks.argmax(axis=0)
 
 
 def shift_origin(coeffs, offset):
@@ -318,10 +344,11 @@ class PiecewisePolynomial:
         return cls(breaks, merged.transpose(2, 1, 0), final_positions)
 
     def peaks(self):
-        """Exact peaks of |velocity| and |acceleration| in each segment, each (M, J)."""
+        """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
         h = np.diff(self.breaks)[:, None]
         velocity = derivative(self.position)
-        return peak_abs(velocity, h), peak_abs(derivative(velocity), h)
+        return tuple(largest_peaks(c, h, peak_bounds(c, h), 0.0)[0]
+                     for c in (velocity, derivative(velocity)))
 
     def sample(self, t):
         """(K,) seconds -> (K, 3, J): positions, velocities and accelerations."""
