@@ -272,14 +272,15 @@ def largest_peaks(coeffs, h, bounds, floor):
 
 
 def shift_origin(coeffs, offset):
-    """Coefficients (..., D+1) of p(offset + s) in powers of s (Taylor shift by Horner's scheme)."""
-    c = np.array(coeffs, dtype=float)  # a copy in the same memory order
-    x = np.asarray(offset, dtype=float)
-    d = c.shape[-1] - 1
+    """Coefficients (..., D+1) of p in powers of t, in place -> those of p(offset + s) in powers
+    of s (Taylor shift by Horner's scheme: a_k += offset a_(k+1), D times)."""
+    d = coeffs.shape[-1] - 1
+    term = np.empty(np.shape(offset))
     for i in range(d):
         for k in range(d - 1, i - 1, -1):
-            c[..., k] += x * c[..., k + 1]
-    return c
+            np.multiply(offset, coeffs[..., k + 1], out=term)
+            coeffs[..., k] += term
+    return coeffs
 
 
 class PiecewisePolynomial:
@@ -313,8 +314,9 @@ class PiecewisePolynomial:
         (M, J, D+1), merged onto the union of the breakpoints. A joint holds its final position
         after its own last break.
 
-        One sort of all the breaks gives each one's place in the union; each piece is repeated over
-        the merged segments it covers and re-expanded around their starts (`shift_origin`).
+        One sort of all the breaks gives each one's place in the union; each piece, with its
+        start, is taken for every merged segment it covers and re-expanded around the segment's
+        start (`shift_origin`).
         """
         if (joint_breaks == joint_breaks[:1]).all():
             return cls(joint_breaks[0], position, final_positions)
@@ -332,16 +334,17 @@ class PiecewisePolynomial:
         covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
         np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
         np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
-        covered = covered.ravel()
-        # Coefficient planes (D+1, J, pieces), a last piece per joint holding its final position
-        # from its last break on.
-        planes = np.zeros((position.shape[-1], j, n))
-        planes[:, :, :-1] = position.transpose(2, 1, 0)
-        planes[0, :, -1] = final_positions
-        merged = np.repeat(planes.reshape(len(planes), -1), covered, axis=1)
-        offset = np.tile(breaks[:-1], j) - np.repeat(every, covered)
-        merged = shift_origin(merged.T, offset).T.reshape(len(planes), j, -1)
-        return cls(breaks, merged.transpose(2, 1, 0), final_positions)
+        # Rows (start, coefficients) of each joint's pieces, a last one holding its final
+        # position from its last break on; one per merged segment and joint.
+        pieces = np.zeros((j, n, position.shape[-1] + 1))
+        pieces[:, :, 0] = joint_breaks
+        pieces[:, :-1, 1:] = position.transpose(1, 0, 2)
+        pieces[:, -1, 1] = final_positions
+        covering = np.repeat(np.arange(j * n), covered.ravel()).reshape(j, -1).T
+        merged = np.take(pieces.reshape(j * n, -1), covering, axis=0)  # (segments, J, D+2)
+        coeffs = merged[:, :, 1:]
+        shift_origin(coeffs, breaks[:-1, None] - merged[:, :, 0])
+        return cls(breaks, coeffs, final_positions)
 
     def peaks(self):
         """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
