@@ -564,10 +564,12 @@ def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
 
     bound = ratio(0)
     over = bound > 1 + _LIMIT_TOLERANCE
-    if not over.any():
+    if not over.any() or all(upper is lower for upper, lower in bounds):  # it holds, or exact
         return bound
     floor = np.where(over, ratio(1), np.inf)
     for (coeffs, limit, power), quantity_bounds in zip(quantities, bounds):
+        if quantity_bounds[0] is quantity_bounds[1]:  # exact: in floor already
+            continue
         peak, _ = largest_peaks(coeffs, h, quantity_bounds, limit * floor ** power)
         joint_ratio = (peak / limit) ** (1.0 / power)
         floor = np.fmax(floor, joint_ratio.max() if synchronize else joint_ratio)

@@ -22,12 +22,12 @@ def cubic_coefficients(q0, q1, v0, v1, h):
     """
     dq = q1 - q0
     h2 = h * h
-    return np.stack([
-        q0 + 0.0 * h,
-        v0 + 0.0 * h,
-        3.0 * dq / h2 - (2.0 * v0 + v1) / h,
-        -2.0 * dq / (h2 * h) + (v0 + v1) / h2,
-    ], axis=-1)
+    out = _coefficient_array(4, dq, h, v0, v1)
+    out[..., 0] = q0
+    out[..., 1] = v0
+    out[..., 2] = 3.0 * dq / h2 - (2.0 * v0 + v1) / h
+    out[..., 3] = -2.0 * dq / (h2 * h) + (v0 + v1) / h2
+    return out
 
 
 def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
@@ -42,14 +42,20 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     dq = q1 - q0
     h2 = h * h
     h3 = h2 * h
-    return np.stack([
-        q0 + 0.0 * h,
-        v0 + 0.0 * h,
-        acc0 / 2.0 + 0.0 * h,
-        (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3),
-        (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (2.0 * h3 * h),
-        (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2),
-    ], axis=-1)
+    out = _coefficient_array(6, dq, h, v0, v1, acc0, acc1)
+    out[..., 0] = q0
+    out[..., 1] = v0
+    out[..., 2] = acc0 / 2.0
+    out[..., 3] = (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3)
+    out[..., 4] = (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (
+        2.0 * h3 * h)
+    out[..., 5] = (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2)
+    return out
+
+
+def _coefficient_array(count, *values):
+    """An empty (..., count) array for coefficients of values that broadcast to (...)."""
+    return np.empty(np.broadcast_shapes(*(np.shape(v) for v in values)) + (count,))
 
 
 def heuristic_via_velocities(positions, durations):
@@ -283,30 +289,37 @@ def shift_origin(coeffs, offset):
     return coeffs
 
 
+@lru_cache(maxsize=None)
+def _derivative_matrix(d1):
+    """(D+1, 3 (D+1)): ascending coefficients a_i of p @ it = columns (r, k) of the coefficient
+    of dt^k in the r-th derivative of p, (k + r)! / k! a_(k+r) (0 past the degree)."""
+    matrix = np.zeros((d1, 3, d1))
+    for k in range(d1):
+        for r in range(min(3, d1 - k)):
+            matrix[k + r, r, k] = math.perm(k + r, r)
+    return matrix.reshape(d1, 3 * d1)
+
+
 class PiecewisePolynomial:
     """All joints of a trajectory on one set of breakpoints, sampled for position, velocity and
     acceleration together.
 
     breaks (M+1,) seconds from 0; position (M, J, D+1) ascending coefficients per segment and
     joint; final_positions (J,) the positions held exactly from the last break on.
-    Velocity and acceleration coefficients are derived once, and all three are packed side by side
-    so that one matrix product per segment evaluates them: [1, dt, ..., dt^D] @ packed[m].
+    Velocity and acceleration coefficients are derived once, in one matrix product for all
+    segments, and packed so that one more per segment evaluates all three for every joint:
+    packed[m] @ [1, dt, ..., dt^D] gives p, v, a of joint 0, then of joint 1, ...
     """
 
     def __init__(self, breaks, position, final_positions):
         m, j, d1 = position.shape
         self.breaks = np.asarray(breaks, dtype=float)
         self.position = position
-        # (M, D+1, 3J): the powers of dt run down the rows; p, v, a of each joint across.
-        packed = np.zeros((m, d1, 3, j))
-        for k in range(d1):
-            packed[:, k, 0] = position[:, :, k]
-            if k >= 1:
-                np.multiply(position[:, :, k], k, out=packed[:, k - 1, 1])
-            if k >= 2:
-                np.multiply(position[:, :, k], k * (k - 1), out=packed[:, k - 2, 2])
-        self._packed = packed.reshape(m, d1, 3 * j)
-        self._hold = np.concatenate([final_positions, np.zeros(2 * j)])
+        # (M, 3J, D+1): rows p, v, a of each joint; the powers of dt across.
+        self._packed = (position.reshape(m * j, d1) @ _derivative_matrix(d1)).reshape(m, 3 * j, d1)
+        hold = np.zeros((j, 3))
+        hold[:, 0] = final_positions
+        self._hold = hold.ravel()
 
     @classmethod
     def from_joints(cls, joint_breaks, position, final_positions):
@@ -314,9 +327,9 @@ class PiecewisePolynomial:
         (M, J, D+1), merged onto the union of the breakpoints. A joint holds its final position
         after its own last break.
 
-        One sort of all the breaks gives each one's place in the union; each piece, with its
-        start, is taken for every merged segment it covers and re-expanded around the segment's
-        start (`shift_origin`).
+        One sort of all the breaks gives each one's place in the union; each piece is taken for
+        every merged segment it covers and re-expanded around the segment's start
+        (`shift_origin`).
         """
         if (joint_breaks == joint_breaks[:1]).all():
             return cls(joint_breaks[0], position, final_positions)
@@ -334,16 +347,14 @@ class PiecewisePolynomial:
         covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
         np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
         np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
-        # Rows (start, coefficients) of each joint's pieces, a last one holding its final
-        # position from its last break on; one per merged segment and joint.
-        pieces = np.zeros((j, n, position.shape[-1] + 1))
-        pieces[:, :, 0] = joint_breaks
-        pieces[:, :-1, 1:] = position.transpose(1, 0, 2)
-        pieces[:, -1, 1] = final_positions
+        # Each joint's pieces, a last one holding its final position from its last break on,
+        # taken for each merged segment they cover, with their starts.
+        pieces = np.zeros((j, n, position.shape[-1]))
+        pieces[:, :-1] = position.transpose(1, 0, 2)
+        pieces[:, -1, 0] = final_positions
         covering = np.repeat(np.arange(j * n), covered.ravel()).reshape(j, -1).T
-        merged = np.take(pieces.reshape(j * n, -1), covering, axis=0)  # (segments, J, D+2)
-        coeffs = merged[:, :, 1:]
-        shift_origin(coeffs, breaks[:-1, None] - merged[:, :, 0])
+        coeffs = np.take(pieces.reshape(j * n, -1), covering, axis=0)  # (segments, J, D+1)
+        shift_origin(coeffs, breaks[:-1, None] - np.take(every, covering))
         return cls(breaks, coeffs, final_positions)
 
     def peaks(self):
@@ -359,14 +370,14 @@ class PiecewisePolynomial:
         tc = np.clip(t, 0.0, breaks[-1])
         index = np.searchsorted(breaks, tc, side="right") - 1
         np.minimum(index, len(packed) - 1, out=index)
-        powers = np.vander(tc - breaks[index], packed.shape[1], increasing=True)
+        powers = np.vander(tc - breaks[index], packed.shape[2], increasing=True)
         starts = np.flatnonzero(np.diff(index)) + 1
         if len(t) < 64 or len(starts) * 16 > len(t) or np.any(index[starts] < index[starts - 1]):
-            out = np.einsum("kd,kdc->kc", powers, packed[index])
+            out = np.einsum("kd,kcd->kc", powers, packed[index])
         else:  # sorted times, long runs in each segment: one small matrix product per run
-            out = np.empty((len(t), packed.shape[2]))
+            out = np.empty((len(t), packed.shape[1]))
             bounds = np.concatenate([[0], starts, [len(t)]])
             for lo, hi in zip(bounds[:-1], bounds[1:]):
-                np.matmul(powers[lo:hi], packed[index[lo]], out=out[lo:hi])
+                np.matmul(powers[lo:hi], packed[index[lo]].T, out=out[lo:hi])
         out[t >= breaks[-1]] = self._hold
-        return out.reshape(len(t), 3, -1)
+        return out.reshape(len(t), -1, 3).transpose(0, 2, 1)
