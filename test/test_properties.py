@@ -322,7 +322,7 @@ def test_largest_peaks_agrees_with_solving_every_segment(degree, seed):
         coeffs[other, joint] = coeffs[best, joint] * (1.0 if seed % 3 == 0 else 1 + 1e-13)
         h[other, joint] = h[best, joint]
     exact = peak_abs(coeffs, h)
-    peak, segment = largest_peaks(coeffs, h, peak_bounds(coeffs, h), 0.0)
+    peak, segment = largest_peaks(peak_bounds(coeffs, h), 0.0)
     np.testing.assert_array_equal(peak, exact.max(axis=0))
     np.testing.assert_array_equal(segment, exact.argmax(axis=0))
 

@@ -169,7 +169,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         durations = _durations_from_limits(method, q, v_max, blend if method == "lspb" else a_max,
                                            synchronize)
     else:
-        durations = np.repeat(_time_steps(times, n)[:, None], j, axis=1)
+        durations = _time_steps(times, n)[:, None]  # the same for every joint
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
         _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start, a_start)
@@ -330,7 +330,8 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
 
 
 def _durations_from_limits(method, q, v_max, a_max, synchronize):
-    """Per-segment rest-to-rest minimum durations (N-1, J) of each joint (or of the slowest)."""
+    """Per-segment rest-to-rest minimum durations (N-1, J) of each joint, or (N-1, 1) of the
+    slowest."""
     if np.all(np.isinf(v_max)):
         raise TrajectoryError("max_velocity: times=None needs velocity limits to take the time "
                               "from", reason="missing_limit", field="max_velocity")
@@ -352,10 +353,10 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
             h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
     h = np.where(d == 0, 0.0, h)
     if synchronize:
-        h = np.repeat(h.max(axis=1, keepdims=True), q.shape[1], axis=1)
-    unbounded = np.argwhere((d > 0) & ~(h > 0))
-    if len(unbounded):
-        i, k = (int(x) for x in unbounded[0])
+        h = h.max(axis=1, keepdims=True)  # the same for every joint
+    unbounded = (d > 0) & ~(h > 0)
+    if unbounded.any():
+        i, k = (int(x) for x in np.argwhere(unbounded)[0])
         raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a finite "
                               f"limit to time a joint that moves", reason="missing_limit",
                               field="max_velocity", index=i, joint=k)
@@ -413,8 +414,8 @@ class _Polynomial:
             coeffs = derivatives()[which]
             bounds = peak_bounds(coeffs, h)
             with np.errstate(invalid="ignore"):  # inf * 0 where a limit is infinite: NaN floor
-                floor = limit * (bounds[1] / limit).max()
-            peak, segment = largest_peaks(coeffs, h, bounds, floor)
+                floor = limit * (bounds.lower / limit).max()
+            peak, segment = largest_peaks(bounds, floor)
             return _first_largest(peak / limit, segment, peak)
 
         def stretched(k):
@@ -555,22 +556,22 @@ def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
     solves the few segments that can reach the largest ratio the lower bounds (then the solved
     peaks) already give, of velocity and acceleration together.
     """
-    quantities = ((velocity, v_max, 1.0), (acceleration, a_max, 2.0))  # ratio**power = peak/limit
-    bounds = [peak_bounds(coeffs, h) for coeffs, _, _ in quantities]
+    limits = ((v_max, 1.0), (a_max, 2.0))  # ratio**power = peak/limit
+    bounds = [peak_bounds(coeffs, h) for coeffs in (velocity, acceleration)]
 
-    def ratio(which):
-        each = np.maximum(bounds[0][which] / v_max, np.sqrt(bounds[1][which] / a_max))
+    def ratio(v_peak, a_peak):
+        each = np.maximum(v_peak / v_max, np.sqrt(a_peak / a_max))
         return np.full(len(v_max), each.max()) if synchronize else each.max(axis=0)
 
-    bound = ratio(0)
+    bound = ratio(bounds[0].upper, bounds[1].upper)
     over = bound > 1 + _LIMIT_TOLERANCE
-    if not over.any() or all(upper is lower for upper, lower in bounds):  # it holds, or exact
+    if not over.any() or all(b.upper is b.lower for b in bounds):  # it holds, or is exact
         return bound
-    floor = np.where(over, ratio(1), np.inf)
-    for (coeffs, limit, power), quantity_bounds in zip(quantities, bounds):
-        if quantity_bounds[0] is quantity_bounds[1]:  # exact: in floor already
+    floor = np.where(over, ratio(bounds[0].lower, bounds[1].lower), np.inf)
+    for (limit, power), quantity_bounds in zip(limits, bounds):
+        if quantity_bounds.upper is quantity_bounds.lower:  # exact: in floor already
             continue
-        peak, _ = largest_peaks(coeffs, h, quantity_bounds, limit * floor ** power)
+        peak, _ = largest_peaks(quantity_bounds, limit * floor ** power)
         joint_ratio = (peak / limit) ** (1.0 / power)
         floor = np.fmax(floor, joint_ratio.max() if synchronize else joint_ratio)
     return np.where(over, floor, bound)

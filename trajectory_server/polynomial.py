@@ -8,9 +8,10 @@ joints. numpy and scipy only; no ROS imports.
 
 import math
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgtsv
 from scipy.special import comb
 
 
@@ -76,7 +77,8 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     Equal acceleration at knot i of the cubic ending there (duration h_a, slope s_a) and of the cubic
     starting there (h_b, s_b) gives one tridiagonal row:
         h_b v_{i-1} + 2 (h_a + h_b) v_i + h_a v_{i+1} = 3 (s_a h_b + s_b h_a),
-    the N-knot form of the lecture's two-segment example. Solved in O(N) with a banded solver.
+    the N-knot form of the lecture's two-segment example. Solved in O(N) by LAPACK's tridiagonal
+    solver (gtsv; the rows are diagonally dominant, so never singular).
     positions (N, J), durations (N-1, J) (the same for all joints or not), v_start/v_end (J,).
     Returns (N-2, J).
     """
@@ -88,11 +90,10 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     rhs[-1] -= h_a[-1] * v_end
 
     def solve(h, b):
-        bands = np.zeros((3, n))
-        bands[0, 1:] = h[:n - 1]             # coefficient of v_{i+1}: h_a of row i
-        bands[1] = 2.0 * (h[:n] + h[1:n + 1])
-        bands[2, :-1] = h[2:n + 1]           # coefficient of v_{i-1}: h_b of row i
-        return solve_banded((1, 1), bands, b, check_finite=False)
+        # The coefficients of v_{i-1} (h_b of row i) and of v_{i+1} (h_a of row i); the f2py
+        # wrapper wants one of each even where a single row (n = 1) has none.
+        below, above = (h[2:n + 1], h[:n - 1]) if n > 1 else (h[:1], h[:1])
+        return dgtsv(below, 2.0 * (h[:n] + h[1:n + 1]), above, b)[3]
 
     if np.all(durations == durations[:, :1]):
         return solve(durations[:, 0], rhs)
@@ -188,15 +189,11 @@ def _real_roots(c):
 def _unit_interval(coeffs, h):
     """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
-    c = coeffs.reshape(-1, d1).T
     h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
-    b = np.empty(c.shape)
-    b[0] = c[0]
-    power = h
-    for k in range(1, d1):
-        np.multiply(c[k], power, out=b[k])
-        power = power * h
-    return b
+    powers = np.empty((d1, len(h)))  # h^k, by repeated products
+    powers[0] = 1.0
+    np.cumprod(np.broadcast_to(h, (d1 - 1, len(h))), axis=0, out=powers[1:])
+    return np.multiply(coeffs.reshape(-1, d1).T, powers, out=powers)
 
 
 HULL_PIECES = 4
@@ -227,8 +224,17 @@ def _piece_ends(d):
                            np.arange(d, HULL_PIECES * (d + 1), d + 1)])
 
 
+class PeakBounds(NamedTuple):
+    """`peak_bounds` of segments (...): upper and lower bounds on each `peak_abs` (the same
+    array where they are exact), and the polynomials in x = t/h as planes (D+1, S) to solve."""
+
+    upper: np.ndarray
+    lower: np.ndarray
+    unit: np.ndarray
+
+
 def peak_bounds(coeffs, h):
-    """Bounds (upper, lower) on `peak_abs` of each segment, each (...), without solving.
+    """Bounds on `peak_abs` of each segment, without solving: a PeakBounds.
 
     upper: the largest |Bernstein coefficient| on HULL_PIECES pieces of [0, h] (the convex hull
     holds p); lower: the largest |p| at the pieces' ends. Where they are equal the bound is the
@@ -237,7 +243,8 @@ def peak_bounds(coeffs, h):
     """
     shape, d = coeffs.shape[:-1], coeffs.shape[-1] - 1
     if d < 0:  # the derivative of a constant
-        return (np.zeros(shape),) * 2
+        zero = np.zeros(shape)
+        return PeakBounds(zero, zero, np.zeros((0, zero.size)))
     b = _unit_interval(coeffs, h)
     if d < 3:
         peak = np.maximum(np.abs(b[0]), np.abs(b.sum(axis=0)))
@@ -245,29 +252,30 @@ def peak_bounds(coeffs, h):
             with np.errstate(invalid="ignore", divide="ignore"):
                 x = np.fmin(np.fmax(-0.5 * b[1] / b[2], 0.0), 1.0)  # fmax: NaN -> 0
             np.maximum(peak, np.abs((b[2] * x + b[1]) * x + b[0]), out=peak)
-        return (peak.reshape(shape),) * 2
+        peak = peak.reshape(shape)
+        return PeakBounds(peak, peak, b)
     hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments)
-    return hull.max(axis=0).reshape(shape), hull[_piece_ends(d)].max(axis=0).reshape(shape)
+    return PeakBounds(hull.max(axis=0).reshape(shape),
+                      hull[_piece_ends(d)].max(axis=0).reshape(shape), b)
 
 
-def largest_peaks(coeffs, h, bounds, floor):
+def largest_peaks(bounds, floor):
     """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
     first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
 
-    coeffs (M, J, D+1), h broadcastable to (M, J), bounds = peak_bounds(coeffs, h). Only a
-    segment whose upper bound reaches both floor and the largest |p| known for its joint (the
-    lower bounds, then the peaks solved so far), less a relative 1e-12 for rounding, can hold the
-    maximum; those are solved (`peak_abs`) in order of their upper bound, largest first.
+    bounds = peak_bounds(coeffs (M, J, D+1), h). Only a segment whose upper bound reaches both
+    floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
+    far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
+    (`_peak_on_unit_interval`) in order of their upper bound, largest first.
     """
-    upper, lower = bounds
+    upper, lower, unit = bounds
     peaks = lower.copy()
     best = np.fmax(lower.max(axis=0), floor) * (1.0 - 1e-12)
     segment, joint = np.nonzero((upper >= best) & (upper > lower))
     if len(segment):
         order = np.argsort(-upper[segment, joint], kind="stable")
         segment, joint = segment[order], joint[order]
-        rows = _unit_interval(coeffs[segment, joint],
-                              np.broadcast_to(h, upper.shape)[segment, joint]).T.tolist()
+        rows = unit[:, segment * upper.shape[1] + joint].T.tolist()
         best = best.tolist()
         for s, k, u, row in zip(segment.tolist(), joint.tolist(),
                                 upper[segment, joint].tolist(), rows):
@@ -361,7 +369,7 @@ class PiecewisePolynomial:
         """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
         h = np.diff(self.breaks)[:, None]
         velocity = derivative(self.position)
-        return tuple(largest_peaks(c, h, peak_bounds(c, h), 0.0)[0]
+        return tuple(largest_peaks(peak_bounds(c, h), 0.0)[0]
                      for c in (velocity, derivative(velocity)))
 
     def sample(self, t):
