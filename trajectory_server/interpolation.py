@@ -38,7 +38,7 @@ from . import lspb
 from .errors import TrajectoryError
 from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
                          heuristic_via_velocities, largest_peaks, peak_bounds,
-                         quintic_coefficients, spline_via_velocities)
+                         quintic_coefficients, spline_via_velocities, stretch_time)
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
@@ -421,8 +421,7 @@ class _Polynomial:
         def stretched(k):
             """The same path in time stretched by k (J,): coefficients a_i / k^i (so velocities
             / k, accelerations / k^2), knot times k t."""
-            return self._candidate(coeffs * (1.0 / k[:, None]) ** np.arange(coeffs.shape[-1]),
-                                   h * k, knot_times * k)
+            return self._candidate(stretch_time(coeffs, k), h * k, knot_times * k)
 
         return _Candidate(self.q, knot_times, worst,
                           lambda *limits: _peak_ratio(*derivatives(), h, *limits),

@@ -54,9 +54,18 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     return out
 
 
+def stretch_time(coeffs, k):
+    """Coefficients (..., D+1) of p(t / k), the same path in time stretched by k (broadcastable
+    to (...)): a_i / k^i, so velocities / k and accelerations / k^2."""
+    factors = (1.0 / np.asarray(k)[..., None]) ** np.arange(coeffs.shape[-1])
+    return np.multiply(coeffs, factors, out=_coefficient_array(coeffs.shape[-1], coeffs[..., 0]))
+
+
 def _coefficient_array(count, *values):
-    """An empty (..., count) array for coefficients of values that broadcast to (...)."""
-    return np.empty(np.broadcast_shapes(*(np.shape(v) for v in values)) + (count,))
+    """An empty (..., count) array for coefficients of values that broadcast to (...), stored
+    as planes (each coefficient contiguous), so that arithmetic on it runs along whole planes."""
+    shape = np.broadcast_shapes(*(np.shape(v) for v in values))
+    return np.moveaxis(np.empty((count,) + shape), 0, -1)
 
 
 def heuristic_via_velocities(positions, durations):
@@ -190,10 +199,11 @@ def _unit_interval(coeffs, h):
     """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
     h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
-    powers = np.empty((d1, len(h)))  # h^k, by repeated products
-    powers[0] = 1.0
-    np.cumprod(np.broadcast_to(h, (d1 - 1, len(h))), axis=0, out=powers[1:])
-    return np.multiply(coeffs.reshape(-1, d1).T, powers, out=powers)
+    b = np.empty((d1, len(h)))  # h^k, by repeated products, then times c_k
+    b[0] = 1.0
+    for k in range(1, d1):
+        np.multiply(b[k - 1], h, out=b[k])
+    return np.multiply(coeffs.reshape(-1, d1).T, b, out=b)
 
 
 HULL_PIECES = 4
