@@ -365,13 +365,13 @@ class PiecewisePolynomial:
         covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
         np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
         np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
-        # Each joint's pieces, a last one holding its final position from its last break on,
-        # taken for each merged segment they cover, with their starts.
-        pieces = np.zeros((j, n, position.shape[-1]))
-        pieces[:, :-1] = position.transpose(1, 0, 2)
-        pieces[:, -1, 0] = final_positions
+        # Coefficient planes of each joint's pieces, a last one holding its final position from
+        # its last break on, taken for each merged segment they cover, with their starts.
+        planes = np.zeros((position.shape[-1], j, n))
+        planes[:, :, :-1] = position.transpose(2, 1, 0)
+        planes[0, :, -1] = final_positions
         covering = np.repeat(np.arange(j * n), covered.ravel()).reshape(j, -1).T
-        coeffs = np.take(pieces.reshape(j * n, -1), covering, axis=0)  # (segments, J, D+1)
+        coeffs = np.moveaxis(np.take(planes.reshape(len(planes), -1), covering, axis=1), 0, -1)
         shift_origin(coeffs, breaks[:-1, None] - np.take(every, covering))
         return cls(breaks, coeffs, final_positions)
 
