@@ -387,7 +387,10 @@ class _Polynomial:
 
     def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start):
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
-        self.via_velocities, self.v_start, self.a_start = via_velocities, v_start, a_start
+        self.via_velocities = via_velocities
+        # None from rest; else they replace the first knot's values where they are not 0
+        self.v_start = v_start if v_start.any() else None
+        self.a_start = a_start if a_start.any() else None
 
     def __call__(self, h, scale):
         q, method = self.q, self.method
@@ -397,7 +400,8 @@ class _Polynomial:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
                 a = np.zeros_like(q) if self.a_knots is None else self.a_knots / (scale * scale)
-                a[0] = np.where(self.a_start != 0, self.a_start, a[0])
+                if self.a_start is not None:
+                    a[0] = np.where(self.a_start != 0, self.a_start, a[0])
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
@@ -430,7 +434,8 @@ class _Polynomial:
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
         v = np.zeros_like(q) if given is None else given / scale
-        v[0] = np.where(self.v_start != 0, self.v_start, v[0])
+        if self.v_start is not None:
+            v[0] = np.where(self.v_start != 0, self.v_start, v[0])
         if len(q) > 2:
             if self.method == "spline":
                 v[1:-1] = spline_via_velocities(q, h, v[0], v[-1])
