@@ -388,14 +388,19 @@ class PiecewisePolynomial:
         tc = np.clip(t, 0.0, breaks[-1])
         index = np.searchsorted(breaks, tc, side="right") - 1
         np.minimum(index, len(packed) - 1, out=index)
-        powers = np.vander(tc - breaks[index], packed.shape[2], increasing=True)
+        powers = np.empty((packed.shape[2], len(t)))  # (D+1, K): dt^k down the rows
+        powers[0] = 1.0
+        if len(powers) > 1:
+            np.subtract(tc, breaks[index], out=powers[1])
+            for k in range(2, len(powers)):
+                np.multiply(powers[k - 1], powers[1], out=powers[k])
         starts = np.flatnonzero(np.diff(index)) + 1
         if len(t) < 64 or len(starts) * 16 > len(t) or np.any(index[starts] < index[starts - 1]):
-            out = np.einsum("kd,kcd->kc", powers, packed[index])
+            out = np.einsum("dk,kcd->ck", powers, packed[index])
         else:  # sorted times, long runs in each segment: one small matrix product per run
-            out = np.empty((len(t), packed.shape[1]))
+            out = np.empty((packed.shape[1], len(t)))
             bounds = np.concatenate([[0], starts, [len(t)]])
             for lo, hi in zip(bounds[:-1], bounds[1:]):
-                np.matmul(powers[lo:hi], packed[index[lo]].T, out=out[lo:hi])
-        out[t >= breaks[-1]] = self._hold
-        return out.reshape(len(t), -1, 3).transpose(0, 2, 1)
+                np.matmul(packed[index[lo]], powers[:, lo:hi], out=out[:, lo:hi])
+        out[:, t >= breaks[-1]] = self._hold[:, None]
+        return out.reshape(-1, 3, len(t)).transpose(2, 1, 0)
