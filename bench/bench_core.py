@@ -4,7 +4,8 @@ against scipy's CubicSpline on the same input in the same run.
     .venv/bin/python bench/bench_core.py [--repeat 30]
 
 Reports median microseconds. Targets (issue 2): planning in no more time than CubicSpline takes
-to build (ratio <= 1.0), and sampling p, v and a at 100,000 times in no more time than
+to build (ratio <= 1.0; with times, with times and binding limits, and with the times from the
+limits), and sampling p, v and a at 100,000 times in no more time than
 CubicSpline takes to evaluate p, v and a (ratio <= 1.0).
 """
 
@@ -43,7 +44,7 @@ def main():
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}")
     print(f"scipy CubicSpline: build {spline_build:.0f} us, evaluate p+v+a {spline_eval:.0f} us\n")
-    header = ("method", "plan us", "ratio", "plan+limits us", "ratio", "from limits us",
+    header = ("method", "plan us", "ratio", "plan+limits us", "ratio", "from limits us", "ratio",
               "sample p+v+a us", "ratio")
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
@@ -57,8 +58,8 @@ def main():
         traj = plan(q, times, method=method, **blend)
         sample = median_us(lambda: traj.sample(t), args.repeat)
         print(f"| {method} | {bare:.0f} | {bare / spline_build:.2f} | {limited:.0f} | "
-              f"{limited / spline_build:.2f} | {timed:.0f} | {sample:.0f} | "
-              f"{sample / spline_eval:.2f} |")
+              f"{limited / spline_build:.2f} | {timed:.0f} | {timed / spline_build:.2f} | "
+              f"{sample:.0f} | {sample / spline_eval:.2f} |")
 
 
 if __name__ == "__main__":
