@@ -57,15 +57,25 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
 def stretch_time(coeffs, k):
     """Coefficients (..., D+1) of p(t / k), the same path in time stretched by k (broadcastable
     to (...)): a_i / k^i, so velocities / k and accelerations / k^2."""
-    factors = (1.0 / np.asarray(k)[..., None]) ** np.arange(coeffs.shape[-1])
-    return np.multiply(coeffs, factors, out=_coefficient_array(coeffs.shape[-1], coeffs[..., 0]))
+    d1 = coeffs.shape[-1]
+    factors = (1.0 / np.asarray(k)) ** np.arange(d1).reshape((-1,) + (1,) * (coeffs.ndim - 1))
+    return _from_planes(_planes(coeffs) * factors)
 
 
 def _coefficient_array(count, *values):
     """An empty (..., count) array for coefficients of values that broadcast to (...), stored
     as planes (each coefficient contiguous), so that arithmetic on it runs along whole planes."""
-    shape = np.broadcast_shapes(*(np.shape(v) for v in values))
-    return np.moveaxis(np.empty((count,) + shape), 0, -1)
+    return _from_planes(np.empty((count,) + np.broadcast(*values).shape))
+
+
+def _planes(coeffs):
+    """(D+1, ...) view of coefficients (..., D+1): one plane per power."""
+    return coeffs.transpose((coeffs.ndim - 1,) + tuple(range(coeffs.ndim - 1)))
+
+
+def _from_planes(planes):
+    """(..., D+1) view of coefficient planes (D+1, ...)."""
+    return planes.transpose(tuple(range(1, planes.ndim)) + (0,))
 
 
 def heuristic_via_velocities(positions, durations):
