@@ -124,14 +124,6 @@ def derivative(coeffs):
     return coeffs[..., 1:] * np.arange(1, coeffs.shape[-1])
 
 
-def evaluate(coeffs, t):
-    """Horner evaluation of ascending coefficients (..., D+1) at local times t (...)."""
-    value = coeffs[..., -1] + 0.0 * t
-    for k in range(coeffs.shape[-1] - 2, -1, -1):
-        value = value * t + coeffs[..., k]
-    return value
-
-
 def peak_abs(coeffs, h):
     """Exact max |p(t)| on [0, h] of a few polynomials of degree <= 4, ascending coefficients
     (..., D+1), h broadcastable to (...): (...), one polynomial at a time in floats.
