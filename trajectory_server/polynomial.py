@@ -6,10 +6,12 @@ and seconds: ``c[..., k]`` multiplies ``(t - t_start)**k``. Arrays broadcast ove
 joints. numpy and scipy only; no ROS imports.
 """
 
+import math
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgtsv
 from scipy.special import comb
 
 
@@ -21,12 +23,12 @@ def cubic_coefficients(q0, q1, v0, v1, h):
     """
     dq = q1 - q0
     h2 = h * h
-    return np.stack([
-        q0 + 0.0 * h,
-        v0 + 0.0 * h,
-        3.0 * dq / h2 - (2.0 * v0 + v1) / h,
-        -2.0 * dq / (h2 * h) + (v0 + v1) / h2,
-    ], axis=-1)
+    out = _coefficient_array(4, dq, h, v0, v1)
+    out[..., 0] = q0
+    out[..., 1] = v0
+    out[..., 2] = 3.0 * dq / h2 - (2.0 * v0 + v1) / h
+    out[..., 3] = -2.0 * dq / (h2 * h) + (v0 + v1) / h2
+    return out
 
 
 def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
@@ -41,14 +43,39 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     dq = q1 - q0
     h2 = h * h
     h3 = h2 * h
-    return np.stack([
-        q0 + 0.0 * h,
-        v0 + 0.0 * h,
-        acc0 / 2.0 + 0.0 * h,
-        (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3),
-        (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (2.0 * h3 * h),
-        (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2),
-    ], axis=-1)
+    out = _coefficient_array(6, dq, h, v0, v1, acc0, acc1)
+    out[..., 0] = q0
+    out[..., 1] = v0
+    out[..., 2] = acc0 / 2.0
+    out[..., 3] = (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3)
+    out[..., 4] = (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (
+        2.0 * h3 * h)
+    out[..., 5] = (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2)
+    return out
+
+
+def stretch_time(coeffs, k):
+    """Coefficients (..., D+1) of p(t / k), the same path in time stretched by k (broadcastable
+    to (...)): a_i / k^i, so velocities / k and accelerations / k^2."""
+    d1 = coeffs.shape[-1]
+    factors = (1.0 / np.asarray(k)) ** np.arange(d1).reshape((-1,) + (1,) * (coeffs.ndim - 1))
+    return _from_planes(_planes(coeffs) * factors)
+
+
+def _coefficient_array(count, *values):
+    """An empty (..., count) array for coefficients of values that broadcast to (...), stored
+    as planes (each coefficient contiguous), so that arithmetic on it runs along whole planes."""
+    return _from_planes(np.empty((count,) + np.broadcast(*values).shape))
+
+
+def _planes(coeffs):
+    """(D+1, ...) view of coefficients (..., D+1): one plane per power."""
+    return coeffs.transpose((coeffs.ndim - 1,) + tuple(range(coeffs.ndim - 1)))
+
+
+def _from_planes(planes):
+    """(..., D+1) view of coefficient planes (D+1, ...)."""
+    return planes.transpose(tuple(range(1, planes.ndim)) + (0,))
 
 
 def heuristic_via_velocities(positions, durations):
@@ -69,7 +96,8 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     Equal acceleration at knot i of the cubic ending there (duration h_a, slope s_a) and of the cubic
     starting there (h_b, s_b) gives one tridiagonal row:
         h_b v_{i-1} + 2 (h_a + h_b) v_i + h_a v_{i+1} = 3 (s_a h_b + s_b h_a),
-    the N-knot form of the lecture's two-segment example. Solved in O(N) with a banded solver.
+    the N-knot form of the lecture's two-segment example. Solved in O(N) by LAPACK's tridiagonal
+    solver (gtsv; the rows are diagonally dominant, so never singular).
     positions (N, J), durations (N-1, J) (the same for all joints or not), v_start/v_end (J,).
     Returns (N-2, J).
     """
@@ -81,11 +109,10 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     rhs[-1] -= h_a[-1] * v_end
 
     def solve(h, b):
-        bands = np.zeros((3, n))
-        bands[0, 1:] = h[:n - 1]             # coefficient of v_{i+1}: h_a of row i
-        bands[1] = 2.0 * (h[:n] + h[1:n + 1])
-        bands[2, :-1] = h[2:n + 1]           # coefficient of v_{i-1}: h_b of row i
-        return solve_banded((1, 1), bands, b, check_finite=False)
+        # The coefficients of v_{i-1} (h_b of row i) and of v_{i+1} (h_a of row i); the f2py
+        # wrapper wants one of each even where a single row (n = 1) has none.
+        below, above = (h[2:n + 1], h[:n - 1]) if n > 1 else (h[:1], h[:1])
+        return dgtsv(below, 2.0 * (h[:n] + h[1:n + 1]), above, b)[3]
 
     if np.all(durations == durations[:, :1]):
         return solve(durations[:, 0], rhs)
@@ -97,107 +124,88 @@ def derivative(coeffs):
     return coeffs[..., 1:] * np.arange(1, coeffs.shape[-1])
 
 
-def evaluate(coeffs, t):
-    """Horner evaluation of ascending coefficients (..., D+1) at local times t (...)."""
-    value = coeffs[..., -1] + 0.0 * t
-    for k in range(coeffs.shape[-1] - 2, -1, -1):
-        value = value * t + coeffs[..., k]
-    return value
+def peak_abs(coeffs, h):
+    """Exact max |p(t)| on [0, h] of a few polynomials of degree <= 4, ascending coefficients
+    (..., D+1), h broadcastable to (...): (...), one polynomial at a time in floats.
 
-
-def _quadratic_roots(c0, c1, c2):
-    """Real roots of c2 x^2 + c1 x + c0 (NaN where none), by the cancellation-free formula
-    q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. As c2 -> 0 the first root
-    runs off to infinity and the second tends to the linear root -c0/c1, so no degree test is
-    needed. Returns (2, ...)."""
-    disc = c1 * c1 - 4.0 * c2 * c0
-    q = -0.5 * (c1 + np.copysign(np.sqrt(np.where(disc >= 0, disc, np.nan)), c1))
-    return np.stack([q / c2, c0 / q])
-
-
-def _cubic_roots(c0, c1, c2, c3):
-    """Real roots of c3 x^3 + c2 x^2 + c1 x + c0, c3 != 0: (3, ...), NaN where fewer than three.
-
-    Depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
-    4p^3 + 27r^2 < 0, else the one real root by Cardano's formula with real cube roots. A Newton
-    step polishes them.
+    The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
+    c_k h^k) by `_peak_on_unit_interval`. The exact solver behind every peak; `peak_bounds` and
+    `largest_peaks` pick the few segments that need it.
     """
-    b, c, d = c2 / c3, c1 / c3, c0 / c3
-    p = c - b * b / 3.0
-    r = 2.0 * b * b * b / 27.0 - b * c / 3.0 + d
+    shape = coeffs.shape[:-1]
+    if coeffs.shape[-1] == 0:  # the derivative of a constant
+        return np.zeros(shape)
+    b = _unit_interval(coeffs, h)
+    return np.array([_peak_on_unit_interval(row) for row in b.T.tolist()]).reshape(shape)
+
+
+def _peak_on_unit_interval(b):
+    """max |p(x)| on [0, 1] of p(x) = sum_k b[k] x^k (a list): at x = 0, x = 1, or a real root
+    of p' inside (`_real_roots`)."""
+    slope = [k * b[k] for k in range(1, len(b))]
+    peak = max(abs(b[0]), abs(sum(b)))
+    for x in _real_roots(slope):
+        if 0.0 < x < 1.0:
+            value = 0.0
+            for coefficient in reversed(b):
+                value = value * x + coefficient
+            peak = max(peak, abs(value))
+    return peak
+
+
+def _real_roots(c):
+    """Real roots of sum_k c[k] x^k (a list, degree <= 3), in closed form.
+
+    Leading terms below 1e-12 of the largest are dropped: for p' = c on [0, 1] they move p by
+    less than that (and its value at an extremum only to second order). A quadratic by the
+    cancellation-free q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. A cubic
+    depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
+    r^2/4 + p^3/27 < 0, else the one by Cardano's formula with real cube roots; a Newton step
+    polishes them.
+    """
+    largest = max(map(abs, c), default=0.0)
+    while c and abs(c[-1]) <= 1e-12 * largest:
+        c = c[:-1]
+    if len(c) < 2:
+        return ()
+    if len(c) == 2:
+        return (-c[0] / c[1],)
+    if len(c) == 3:
+        c0, c1, c2 = c
+        disc = c1 * c1 - 4.0 * c2 * c0
+        if disc < 0.0:
+            return ()
+        q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))
+        return (q / c2, c0 / q) if q != 0.0 else (0.0,)
+    b, c1, d = c[2] / c[3], c[1] / c[3], c[0] / c[3]
+    p = c1 - b * b / 3.0
+    r = 2.0 * b * b * b / 27.0 - b * c1 / 3.0 + d
     disc = r * r / 4.0 + p * p * p / 27.0
-    three = disc < 0
-    m = 2.0 * np.sqrt(np.where(three, -p / 3.0, 0.0))
-    angle = np.arccos(np.clip(np.where(three, 3.0 * r / (p * m + (~three)), 0.0), -1.0, 1.0)) / 3.0
-    x = m * np.cos(angle - _THIRDS)
-    root = np.sqrt(np.where(three, 0.0, disc))
-    x[0] = np.where(three, x[0], np.cbrt(-r / 2.0 + root) + np.cbrt(-r / 2.0 - root))
-    x[1:, ~three] = np.nan
-    x -= b / 3.0
-    step = (((x + b) * x + c) * x + d) / ((3.0 * x + 2.0 * b) * x + c)  # Newton, by Horner
-    return np.where(np.isfinite(step), x - step, x)
-
-
-_THIRDS = 2.0 * np.pi / 3.0 * np.arange(3)[:, None]
-
-
-def _stationary_points(b):
-    """Where p' = 0 for p of degree 2..4 on [0, 1], ascending coefficients as planes (D+1, S):
-    (D-1, S), each clipped into [0, 1] (0 where there is none: p(0) counts anyway).
-
-    A vertex, the roots of a quadratic, or of a cubic, in closed form. A leading term of p' below
-    1e-12 of its largest moves p by less than that on [0, 1] (and at an extremum its value only to
-    second order): those rows are quadratics.
-    """
-    d = len(b) - 1
-    slope = b[1:] * np.arange(1, d + 1)[:, None]
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        if d == 2:
-            x = -slope[:1] / slope[1]
-        elif d == 3:
-            x = _quadratic_roots(*slope)
-        else:
-            cubic = np.abs(slope[3]) > 1e-12 * np.abs(slope).max(axis=0)
-            x = np.full((3, b.shape[1]), np.nan)
-            x[:, cubic] = _cubic_roots(*slope[:, cubic])
-            if not cubic.all():
-                x[:2, ~cubic] = _quadratic_roots(*slope[:3, ~cubic])
-    return np.fmin(np.fmax(x, 0.0), 1.0)  # fmax: NaN -> 0
+    if disc < 0.0:
+        m = 2.0 * math.sqrt(-p / 3.0)
+        angle = math.acos(max(-1.0, min(1.0, 3.0 * r / (p * m)))) / 3.0
+        roots = [m * math.cos(angle - k * 2.0 * math.pi / 3.0) - b / 3.0 for k in range(3)]
+    else:
+        root = math.sqrt(disc)
+        roots = [math.cbrt(-r / 2.0 + root) + math.cbrt(-r / 2.0 - root) - b / 3.0]
+    for i, x in enumerate(roots):
+        slope = (3.0 * x + 2.0 * b) * x + c1
+        if slope != 0.0:
+            step = (((x + b) * x + c1) * x + d) / slope
+            if math.isfinite(step):
+                roots[i] = x - step
+    return roots
 
 
 def _unit_interval(coeffs, h):
     """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
-    c = coeffs.reshape(-1, d1).T
     h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
-    b = np.empty(c.shape)
-    b[0] = c[0]
-    power = h
+    b = np.empty((d1, len(h)))  # h^k, by repeated products, then times c_k
+    b[0] = 1.0
     for k in range(1, d1):
-        np.multiply(c[k], power, out=b[k])
-        power = power * h
-    return b
-
-
-def peak_abs(coeffs, h):
-    """Exact max |p(t)| on [0, h] of polynomials of degree <= 4, ascending coefficients (..., D+1).
-
-    The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
-    c_k h^k) by `_stationary_points`. Returns (...).
-    """
-    shape = coeffs.shape[:-1]
-    d = coeffs.shape[-1] - 1
-    if d < 0:  # the derivative of a constant
-        return np.zeros(shape)
-    peak = np.maximum(np.abs(coeffs[..., 0]), np.abs(evaluate(coeffs, h))).reshape(-1)
-    if d >= 2:
-        b = _unit_interval(coeffs, h)
-        x = _stationary_points(b)
-        value = b[d] * x + b[d - 1]
-        for k in range(d - 2, -1, -1):
-            value = value * x + b[k]
-        peak = np.maximum(peak, np.abs(value).max(axis=0))
-    return peak.reshape(shape)
+        np.multiply(b[k - 1], h, out=b[k])
+    return np.multiply(coeffs.reshape(-1, d1).T, b, out=b)
 
 
 HULL_PIECES = 4
@@ -228,32 +236,88 @@ def _piece_ends(d):
                            np.arange(d, HULL_PIECES * (d + 1), d + 1)])
 
 
+class PeakBounds(NamedTuple):
+    """`peak_bounds` of segments (...): upper and lower bounds on each `peak_abs` (the same
+    array where they are exact), and the polynomials in x = t/h as planes (D+1, S) to solve."""
+
+    upper: np.ndarray
+    lower: np.ndarray
+    unit: np.ndarray
+
+
 def peak_bounds(coeffs, h):
-    """Bounds (upper, lower) on `peak_abs` of each segment, each (...), without solving.
+    """Bounds on `peak_abs` of each segment, without solving: a PeakBounds.
 
     upper: the largest |Bernstein coefficient| on HULL_PIECES pieces of [0, h] (the convex hull
     holds p); lower: the largest |p| at the pieces' ends. Where they are equal the bound is the
-    exact peak. Degree < 3: p' has a vertex at most, and solving is as cheap as bounding: the
-    exact peak, twice. coeffs (..., D+1), h broadcastable to (...).
+    exact peak. Degree <= 2: the ends and the vertex x = -c_1 / (2 c_2) (in x = t/h) give the
+    exact peak, returned as both. coeffs (..., D+1), h broadcastable to (...).
     """
-    d = coeffs.shape[-1] - 1
+    shape, d = coeffs.shape[:-1], coeffs.shape[-1] - 1
+    if d < 0:  # the derivative of a constant
+        zero = np.zeros(shape)
+        return PeakBounds(zero, zero, np.zeros((0, zero.size)))
+    b = _unit_interval(coeffs, h)
     if d < 3:
-        peak = peak_abs(coeffs, h)
-        return peak, peak
-    hull = np.abs(_hull_matrix(d).T @ _unit_interval(coeffs, h))  # (pieces (D+1), segments)
-    shape = coeffs.shape[:-1]
-    return hull.max(axis=0).reshape(shape), hull[_piece_ends(d)].max(axis=0).reshape(shape)
+        peak = np.maximum(np.abs(b[0]), np.abs(b.sum(axis=0)))
+        if d == 2:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = np.fmin(np.fmax(-0.5 * b[1] / b[2], 0.0), 1.0)  # fmax: NaN -> 0
+            np.maximum(peak, np.abs((b[2] * x + b[1]) * x + b[0]), out=peak)
+        peak = peak.reshape(shape)
+        return PeakBounds(peak, peak, b)
+    hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments)
+    return PeakBounds(hull.max(axis=0).reshape(shape),
+                      hull[_piece_ends(d)].max(axis=0).reshape(shape), b)
+
+
+def largest_peaks(bounds, floor):
+    """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
+    first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
+
+    bounds = peak_bounds(coeffs (M, J, D+1), h). Only a segment whose upper bound reaches both
+    floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
+    far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
+    (`_peak_on_unit_interval`) in order of their upper bound, largest first.
+    """
+    upper, lower, unit = bounds
+    peaks = lower.copy()
+    best = np.fmax(lower.max(axis=0), floor) * (1.0 - 1e-12)
+    segment, joint = np.nonzero((upper >= best) & (upper > lower))
+    if len(segment):
+        order = np.argsort(-upper[segment, joint], kind="stable")
+        segment, joint = segment[order], joint[order]
+        rows = unit[:, segment * upper.shape[1] + joint].T.tolist()
+        best = best.tolist()
+        for s, k, u, row in zip(segment.tolist(), joint.tolist(),
+                                upper[segment, joint].tolist(), rows):
+            if u >= best[k]:  # NaN floors (0 peaks over infinite limits) solve nothing
+                peaks[s, k] = exact = max(peaks[s, k], _peak_on_unit_interval(row))
+                best[k] = max(best[k], exact * (1.0 - 1e-12))
+    return peaks.max(axis=0), peaks.argmax(axis=0)
 
 
 def shift_origin(coeffs, offset):
-    """Coefficients (..., D+1) of p(offset + s) in powers of s (Taylor shift by Horner's scheme)."""
-    c = np.array(coeffs, dtype=float)  # a copy in the same memory order
-    x = np.asarray(offset, dtype=float)
-    d = c.shape[-1] - 1
+    """Coefficients (..., D+1) of p in powers of t, in place -> those of p(offset + s) in powers
+    of s (Taylor shift by Horner's scheme: a_k += offset a_(k+1), D times)."""
+    d = coeffs.shape[-1] - 1
+    term = np.empty(np.shape(offset))
     for i in range(d):
         for k in range(d - 1, i - 1, -1):
-            c[..., k] += x * c[..., k + 1]
-    return c
+            np.multiply(offset, coeffs[..., k + 1], out=term)
+            coeffs[..., k] += term
+    return coeffs
+
+
+@lru_cache(maxsize=None)
+def _derivative_matrix(d1):
+    """(D+1, 3 (D+1)): ascending coefficients a_i of p @ it = columns (r, k) of the coefficient
+    of dt^k in the r-th derivative of p, (k + r)! / k! a_(k+r) (0 past the degree)."""
+    matrix = np.zeros((d1, 3, d1))
+    for k in range(d1):
+        for r in range(min(3, d1 - k)):
+            matrix[k + r, r, k] = math.perm(k + r, r)
+    return matrix.reshape(d1, 3 * d1)
 
 
 class PiecewisePolynomial:
@@ -262,24 +326,20 @@ class PiecewisePolynomial:
 
     breaks (M+1,) seconds from 0; position (M, J, D+1) ascending coefficients per segment and
     joint; final_positions (J,) the positions held exactly from the last break on.
-    Velocity and acceleration coefficients are derived once, and all three are packed side by side
-    so that one matrix product per segment evaluates them: [1, dt, ..., dt^D] @ packed[m].
+    Velocity and acceleration coefficients are derived once, in one matrix product for all
+    segments, and packed so that one more per segment evaluates all three for every joint:
+    packed[m] @ [1, dt, ..., dt^D] gives p, v, a of joint 0, then of joint 1, ...
     """
 
     def __init__(self, breaks, position, final_positions):
         m, j, d1 = position.shape
         self.breaks = np.asarray(breaks, dtype=float)
         self.position = position
-        # (M, D+1, 3J): the powers of dt run down the rows; p, v, a of each joint across.
-        packed = np.zeros((m, d1, 3, j))
-        for k in range(d1):
-            packed[:, k, 0] = position[:, :, k]
-            if k >= 1:
-                np.multiply(position[:, :, k], k, out=packed[:, k - 1, 1])
-            if k >= 2:
-                np.multiply(position[:, :, k], k * (k - 1), out=packed[:, k - 2, 2])
-        self._packed = packed.reshape(m, d1, 3 * j)
-        self._hold = np.concatenate([final_positions, np.zeros(2 * j)])
+        # (M, 3J, D+1): rows p, v, a of each joint; the powers of dt across.
+        self._packed = (position.reshape(m * j, d1) @ _derivative_matrix(d1)).reshape(m, 3 * j, d1)
+        hold = np.zeros((j, 3))
+        hold[:, 0] = final_positions
+        self._hold = hold.ravel()
 
     @classmethod
     def from_joints(cls, joint_breaks, position, final_positions):
@@ -287,8 +347,9 @@ class PiecewisePolynomial:
         (M, J, D+1), merged onto the union of the breakpoints. A joint holds its final position
         after its own last break.
 
-        One sort of all the breaks gives each one's place in the union; each piece is repeated over
-        the merged segments it covers and re-expanded around their starts (`shift_origin`).
+        One sort of all the breaks gives each one's place in the union; each piece is taken for
+        every merged segment it covers and re-expanded around the segment's start
+        (`shift_origin`).
         """
         if (joint_breaks == joint_breaks[:1]).all():
             return cls(joint_breaks[0], position, final_positions)
@@ -306,22 +367,22 @@ class PiecewisePolynomial:
         covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
         np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
         np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
-        covered = covered.ravel()
-        # Coefficient planes (D+1, J, pieces), a last piece per joint holding its final position
-        # from its last break on.
+        # Coefficient planes of each joint's pieces, a last one holding its final position from
+        # its last break on, taken for each merged segment they cover, with their starts.
         planes = np.zeros((position.shape[-1], j, n))
         planes[:, :, :-1] = position.transpose(2, 1, 0)
         planes[0, :, -1] = final_positions
-        merged = np.repeat(planes.reshape(len(planes), -1), covered, axis=1)
-        offset = np.tile(breaks[:-1], j) - np.repeat(every, covered)
-        merged = shift_origin(merged.T, offset).T.reshape(len(planes), j, -1)
-        return cls(breaks, merged.transpose(2, 1, 0), final_positions)
+        covering = np.repeat(np.arange(j * n), covered.ravel()).reshape(j, -1).T
+        coeffs = np.moveaxis(np.take(planes.reshape(len(planes), -1), covering, axis=1), 0, -1)
+        shift_origin(coeffs, breaks[:-1, None] - np.take(every, covering))
+        return cls(breaks, coeffs, final_positions)
 
     def peaks(self):
-        """Exact peaks of |velocity| and |acceleration| in each segment, each (M, J)."""
+        """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
         h = np.diff(self.breaks)[:, None]
         velocity = derivative(self.position)
-        return peak_abs(velocity, h), peak_abs(derivative(velocity), h)
+        return tuple(largest_peaks(peak_bounds(c, h), 0.0)[0]
+                     for c in (velocity, derivative(velocity)))
 
     def sample(self, t):
         """(K,) seconds -> (K, 3, J): positions, velocities and accelerations."""
@@ -329,14 +390,19 @@ class PiecewisePolynomial:
         tc = np.clip(t, 0.0, breaks[-1])
         index = np.searchsorted(breaks, tc, side="right") - 1
         np.minimum(index, len(packed) - 1, out=index)
-        powers = np.vander(tc - breaks[index], packed.shape[1], increasing=True)
+        powers = np.empty((packed.shape[2], len(t)))  # (D+1, K): dt^k down the rows
+        powers[0] = 1.0
+        if len(powers) > 1:
+            np.subtract(tc, breaks[index], out=powers[1])
+            for k in range(2, len(powers)):
+                np.multiply(powers[k - 1], powers[1], out=powers[k])
         starts = np.flatnonzero(np.diff(index)) + 1
         if len(t) < 64 or len(starts) * 16 > len(t) or np.any(index[starts] < index[starts - 1]):
-            out = np.einsum("kd,kdc->kc", powers, packed[index])
+            out = np.einsum("dk,kcd->ck", powers, packed[index])
         else:  # sorted times, long runs in each segment: one small matrix product per run
-            out = np.empty((len(t), packed.shape[2]))
+            out = np.empty((packed.shape[1], len(t)))
             bounds = np.concatenate([[0], starts, [len(t)]])
             for lo, hi in zip(bounds[:-1], bounds[1:]):
-                np.matmul(powers[lo:hi], packed[index[lo]], out=out[lo:hi])
-        out[t >= breaks[-1]] = self._hold
-        return out.reshape(len(t), 3, -1)
+                np.matmul(packed[index[lo]], powers[:, lo:hi], out=out[:, lo:hi])
+        out[:, t >= breaks[-1]] = self._hold[:, None]
+        return out.reshape(-1, 3, len(t)).transpose(2, 1, 0)
