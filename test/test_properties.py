@@ -244,7 +244,8 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
     for joint in range(4):
         best = int(np.argmax(exact[:, joint]))
         other = (best + 1 + seed) % 30
-        velocity[other, joint] *= exact[best, joint] / exact[other, joint] * (1 + (-1) ** seed * 1e-13)
+        velocity[other, joint] *= (exact[best, joint] / exact[other, joint]
+                                   * (1 + (-1) ** seed * 1e-13))
     velocity[0, 0, 1:] = 0.0  # a constant: the peak at both ends
     acceleration = derivative(velocity)
     peak_v, peak_a = peak_abs(velocity, h), peak_abs(acceleration, h)

@@ -110,7 +110,8 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
         value, joint = knots[i, k], all_joint_names[index[k]]
         limit = limits.lower[index[k]] if value < limits.lower[index[k]] else limits.upper[index[k]]
         raise GoalRejected("position_limit", f"points[{i}].positions[{k}] (joint {joint}): "
-                                             f"{value:.6g} rad is outside the limit {limit:.6g} rad")
+                                             f"{value:.6g} rad is outside the limit "
+                                             f"{limit:.6g} rad")
     q0, v0, a0 = motion.sample(start)
     if times is not None:
         if times[0] == 0.0:
@@ -240,8 +241,9 @@ def _goal_arrays(goal, names, settings):
     steps = np.diff(times)
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0)) + 1
-        raise GoalRejected("time_not_increasing", f"points[{i}].time_from_start: {times[i]:g} s is"
-                                                  f" not after points[{i - 1}] ({times[i - 1]:g} s)")
+        raise GoalRejected("time_not_increasing", f"points[{i}].time_from_start: {times[i]:g} s "
+                                                  f"is not after points[{i - 1}] "
+                                                  f"({times[i - 1]:g} s)")
     if times[0] == 0 and n == 1:
         raise GoalRejected("time_not_increasing", "points[0] at time_from_start 0 is the only "
                                                   "point: nothing to move to")

@@ -12,9 +12,11 @@ Messages are serialized with rclpy and trimmed to their exact CDR size: rclpy ap
 after a trailing empty float64 sequence (JointState with ``effort=[]``), which rosbags rejects.
 
 Writing happens in a process of the recorder's, fed through a pipe, so `Recorder.write` never
-blocks the caller and the writing never holds its GIL. A chunk is closed at most CHUNK_PERIOD after its first message, by the wall clock or by
-log time, so after a kill -9 everything but the last fraction of a second stays readable by a
-streaming reader such as `read_recording` (indexed readers need the summary of a closed file).
+blocks the caller and the writing never holds its GIL. A chunk is closed at most CHUNK_PERIOD
+after its first message, by the wall clock or by log time, so after a kill -9 of both processes
+everything but the last fraction of a second stays readable by a streaming reader such as
+`read_recording` (indexed readers need the summary of a closed file); after a kill -9 of the
+caller alone, the writer closes the file complete.
 Times are integer nanoseconds.
 """
 
