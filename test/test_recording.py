@@ -3,6 +3,7 @@
 reads of files cut off by kill -9, and write errors that reach on_error instead of the caller.
 No ROS node or DDS: messages are made directly and written at made-up times."""
 
+import errno
 import os
 import pathlib
 import signal
@@ -420,6 +421,36 @@ def test_write_never_blocks_on_a_stalled_writer(tmp_path):
     assert spent < 0.5
     recording = read_recording(recorder.path)
     assert [m.data for m in recording.messages] == [serialize(setpoint(k)) for k in range(2000)]
+
+
+def test_no_writer_process_goes_to_on_error(tmp_path, monkeypatch):
+    import trajectory_server.recording as recording_module
+
+    def no_process(*args, **kwargs):
+        raise OSError(errno.EAGAIN, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(recording_module.subprocess, "Popen", no_process)
+    errors = []
+    recorder = Recorder(tmp_path / "none.mcap", {}, on_error=errors.append)
+    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
+    recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)  # dropped, no raise
+    recorder.close()
+    assert len(errors) == 1 and errors[0].errno == errno.EAGAIN and recorder.error is errors[0]
+    assert not (tmp_path / "none.mcap").exists()
+
+
+def test_a_writer_that_does_not_finish_is_stopped_and_reported(tmp_path, monkeypatch):
+    import trajectory_server.recording as recording_module
+    monkeypatch.setattr(recording_module, "CLOSE_TIMEOUT", 0.5)
+    errors = []
+    recorder = Recorder(tmp_path / "stuck.mcap", {}, on_error=errors.append)
+    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
+    os.kill(recorder._process.pid, signal.SIGSTOP)  # hangs, as on a dead network disk
+    began = time.monotonic()
+    recorder.close()
+    assert time.monotonic() - began < 5
+    assert len(errors) == 1 and "did not finish the file within 0.5 s" in str(errors[0])
+    assert recorder._process.poll() is not None  # killed
 
 
 def written_setpoints(written, suffix="/joint_setpoints"):

@@ -60,6 +60,8 @@ CHUNK_PERIOD = 0.5
 WRITE_BATCH_PERIOD = 0.02
 """Seconds the thread that feeds the writer process waits once it has drained the queue, so that
 at 1 kHz it wakes ~50 times a second with a batch, rather than once per message."""
+CLOSE_TIMEOUT = 10.0
+"""Seconds `Recorder.close` waits for the writer process to finish the file."""
 CHUNK_SIZE = 768 * 1024
 """Bytes (uncompressed): a chunk is also closed when it grows past this (rosbag2's default)."""
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -258,10 +260,15 @@ class Recorder:
         self._queue = queue.SimpleQueue()
         self._accepting = True
         self._failed = threading.Lock()
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", "from trajectory_server.recording import writer_process; "
-                                   "writer_process()"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self._threads = []
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-c", "from trajectory_server.recording import writer_process; "
+                                       "writer_process()"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        except OSError as error:  # no process to write with: recording stops, the caller not
+            self._fail(error)
+            return
         self._queue.put(_frame(_OPEN, json.dumps({
             "path": str(path), "library": f"trajectory_server/{__version__}",
             "metadata": {name: parameter_yaml(value)
@@ -298,12 +305,20 @@ class Recorder:
             channel, int(log_time_ns), int(publish_time_ns)) + data))
 
     def close(self):
-        """Write what is queued, then the summary and footer, and close the file."""
+        """Write what is queued, then the summary and footer, and close the file; a writer
+        process that has not finished CLOSE_TIMEOUT later is killed (and that is an error)."""
         if self._accepting:
             self._accepting = False
             self._queue.put(_CLOSE)
+        deadline = time.monotonic() + CLOSE_TIMEOUT
         for thread in self._threads:
-            thread.join()
+            thread.join(max(0.0, deadline - time.monotonic()))
+        if any(thread.is_alive() for thread in self._threads):
+            self._fail(RecordingError(f"the recording process did not finish the file within "
+                                      f"{CLOSE_TIMEOUT:g} s; it was stopped"))
+            self._process.kill()
+            for thread in self._threads:
+                thread.join()
 
     def __enter__(self):
         return self
