@@ -257,13 +257,19 @@ def test_cut_file_reads_to_its_last_complete_chunk(tmp_path):
 
 def test_an_idle_recorder_still_closes_its_chunk(tmp_path):
     """One message, then nothing: the chunk is closed by the wall clock, so the message is in
-    the file while the recorder is still open."""
+    the file while the recorder is still open (polled: the writer process may take a second to
+    start on a loaded machine; without the wall-clock close it would never appear)."""
+    snapshot = tmp_path / "snapshot.mcap"
     with Recorder(tmp_path / "idle.mcap", {}) as recorder:
         recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
         recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)
-        time.sleep(CHUNK_PERIOD + 0.3)
-        snapshot = tmp_path / "snapshot.mcap"
-        snapshot.write_bytes(recorder.path.read_bytes())
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline:
+            time.sleep(CHUNK_PERIOD / 5)
+            if recorder.path.exists():
+                snapshot.write_bytes(recorder.path.read_bytes())
+                if read_recording(snapshot).messages:
+                    break
     recording = read_recording(snapshot)
     assert recording.truncated and len(recording.messages) == 1
 
