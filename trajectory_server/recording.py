@@ -239,8 +239,9 @@ class Recorder:
     existing directory (or a path ending in '/') to create trajectory_server_<UTC timestamp>.mcap
     in; missing parent directories are created. `parameters`: name -> Python value, stored as the
     `trajectory_server` metadata record. `on_error(exc)` is called once, from a thread of the
-    recorder's, if opening or writing the file fails (not writable, disk full); recording then
-    stops and later writes are dropped. Nothing raises into the caller for such errors.
+    recorder's (from the constructor if the writer process cannot start), if opening or writing
+    the file fails (not writable, disk full); recording then stops and later writes are dropped.
+    Nothing raises into the caller for such errors.
 
     `write` only queues. A thread of the caller's hands the queue to the writer process in
     batches through a pipe; the process trims, frames, compresses and writes, so none of that
@@ -297,7 +298,7 @@ class Recorder:
         CDR bytes as rclpy serializes them; never blocks. Times: integer nanoseconds."""
         if not self._accepting:
             return
-        channel = self._channels[topic] if topic in self._channels else None
+        channel = self._channels.get(topic)
         if channel is None:
             raise KeyError(f"topic {topic!r} was not added to the recorder")
         data = msg if isinstance(msg, bytes) else serialize_message(msg)
