@@ -29,6 +29,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from trajectory_server.stream import MachineWatch  # noqa: E402
+
 PLAIN_TIMER = """
 import sys, rclpy
 from sensor_msgs.msg import JointState
@@ -50,32 +52,19 @@ except (KeyboardInterrupt, Exception):
 """
 
 
-BARE_LOOP = """
-import sys, time
-from trajectory_server.stream import TickLoop
-loop = TickLoop(float(sys.argv[1]), time.time_ns, lambda k, deadline: None, priority=50)
-loop.start()
-for line in sys.stdin:  # each line: print the counts so far
-    print(loop.sent, loop.missed, flush=True)
-"""
-
-
 class BareLoop:
-    """The node's tick loop with nothing to do, in a process of its own, running while a
-    measurement runs: the ticks it misses are the machine's stalls, which no publisher escapes.
-    `mark()` starts its count; `delivered()` is its ticks per second since then."""
+    """A MachineWatch (the node's tick loop with nothing to do, in a process of its own) running
+    while a measurement runs: the ticks it misses are the machine's stalls, which no publisher
+    escapes. `mark()` starts its count; `result()` is its ticks per second since then."""
 
     def __init__(self, rate):
         self.rate = rate
-        self.process = subprocess.Popen([sys.executable, "-c", BARE_LOOP, str(rate)],
-                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.watch = MachineWatch(rate)
         self.start = None
 
     def counts(self):
-        self.process.stdin.write("\n")
-        self.process.stdin.flush()
-        sent, missed = (int(x) for x in self.process.stdout.readline().split())
-        return sent, missed
+        report = self.watch.report()
+        return report["sent"], report["missed"]
 
     def mark(self):
         self.start = self.counts()
@@ -86,8 +75,7 @@ class BareLoop:
         return dict(delivered=self.rate * sent / (sent + missed), missed=missed)
 
     def close(self):
-        self.process.stdin.close()
-        self.process.wait(timeout=10)
+        self.watch.close()
 
 
 def cpu_seconds(pid):

@@ -259,6 +259,25 @@ def test_gap(tmp_path, capsys):
     assert check(tmp_path / "gap.mcap").rate["gaps"][0]["missed_ticks"] == 6
 
 
+@pytest.mark.parametrize("window, machine_ticks", [
+    ((tick_ns(4) + 3_000_000, tick_ns(11) - 2_000_000), 6),  # over the whole gap
+    ((tick_ns(7) + 1_000_000, tick_ns(8) + 1_000_000), 3),   # widened by a period: ticks 7-9
+    ((tick_ns(100), tick_ns(120)), 0),                       # elsewhere
+])
+def test_ticks_missed_while_the_machine_stalled_are_not_counted(tmp_path, window, machine_ticks):
+    run = clean_run()
+    drop = set(run.setpoint_events()[5:11])  # ticks 5-10
+    run.events = [e for i, e in enumerate(run.events) if i not in drop]
+    path = run.write(tmp_path / "gap.mcap")
+    for allowed in range(max(0, 5 - machine_ticks), 7 - machine_ticks):  # one short, enough
+        report = check(path, {"machine_stalls": [window], "max_missed_ticks": allowed})
+        rate_check = next(c for c in report.checks if "missed ticks" in c.name)
+        assert report.rate["missed_ticks"] == 6
+        assert report.rate["machine_stall_ticks"] == machine_ticks
+        assert rate_check.passed == (allowed == 6 - machine_ticks)
+        assert f"{machine_ticks} of them while the machine stalled" in rate_check.detail
+
+
 def test_goal_not_reached(tmp_path, capsys):
     run = clean_run()
     plan_msg = next(e[1] for e in run.events if e[0] == "/planned_trajectory")

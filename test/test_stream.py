@@ -3,13 +3,14 @@ and the node says which (start-up log and every `state` status)."""
 
 import os
 import pathlib
+import signal
 import threading
 import time
 
 import pytest
 from conftest import Harness, start_server, stop_server
 
-from trajectory_server.stream import TickLoop, realtime_priority
+from trajectory_server.stream import MachineWatch, TickLoop, realtime_priority
 
 
 def _policy_in_thread(priority):
@@ -98,3 +99,24 @@ def test_the_node_reports_its_setpoint_thread_scheduling(ros, priority):
         output = stop_server(process)
     assert f"setpoint thread: {scheduling}" in output
     assert "Traceback" not in output  # Ctrl-C stops the stream cleanly, even a SCHED_FIFO one
+
+
+def test_the_machine_watch_reports_a_stall_of_its_process_as_a_window():
+    """SIGSTOP of the watch's process for 0.6 s stands in for the VM pausing: its loop misses
+    the ticks of that time, in one window that spans the stop."""
+    with MachineWatch(100.0, priority=0) as watch:
+        time.sleep(0.3)
+        before_ns = time.time_ns()
+        os.kill(watch.pid, signal.SIGSTOP)
+        time.sleep(0.6)
+        os.kill(watch.pid, signal.SIGCONT)
+        after_ns = time.time_ns()
+        time.sleep(0.2)
+        report = watch.report()
+    spanning = [(begin, end) for begin, end in report["stalls"]
+                if begin <= before_ns + 10_000_000 and end >= after_ns - 10_000_000]
+    assert len(spanning) == 1, report["stalls"]
+    begin, end = spanning[0]
+    assert 0.58 <= (end - begin) * 1e-9 <= (after_ns - before_ns) * 1e-9 + 0.2  # slow resume
+    assert report["missed"] >= 58
+    assert report["scheduling"] == "normal"

@@ -325,7 +325,10 @@ def _decoded_arrays(messages, joints):
 def check(path, overrides=None):
     """Check one recording; a Report. Raises RecordingError or CheckError for a file that
     cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
-    or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0)."""
+    or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0);
+    machine_stalls: (begin_ns, end_ns) wall-clock windows in which a MachineWatch beside the node
+    missed ticks too: the ticks the stream missed inside one (give or take a period) are the
+    machine's, reported but not counted against max_missed_ticks."""
     overrides = dict(overrides or {})
     recording = read_recording(path, topics=(STATUS, PLANS), tables=(SETPOINTS,))
     setpoints = recording.tables[SETPOINTS]
@@ -353,7 +356,8 @@ def check(path, overrides=None):
     report.checks.append(_finite_check(stamps, q, qd, joints, origin))
 
     report.rate = _rate(stamps, log_times, rate_hz, increasing, report,
-                        int(overrides.get("max_missed_ticks", 0)))
+                        int(overrides.get("max_missed_ticks", 0)),
+                        overrides.get("machine_stalls", ()))
     linear, goals = _check_goals(recording, stamps, q, joints, goal_tolerance, report)
     _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report)
     report.checks.append(goals)
@@ -373,8 +377,9 @@ def _finite_check(stamps, q, qd, joints, origin):
     return Check("setpoint values finite", not detail, detail)
 
 
-def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
-    """Rate statistics; adds the grid and missed-tick checks (at most `allowed_missed`)."""
+def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0, machine_stalls=()):
+    """Rate statistics; adds the grid and missed-tick checks (at most `allowed_missed` beside
+    those inside `machine_stalls`)."""
     origin = int(stamps[0])
     period_ns = 1e9 / rate_hz
     index = np.rint((stamps - origin) / period_ns)
@@ -385,6 +390,8 @@ def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
     errors = np.abs(dt_ns[consecutive] - period_ns) * 1e-9
     gap_rows = np.flatnonzero(increasing & (dt_ns > 2 * period_ns + GRID_TOLERANCE_NS))
     missed = int(np.sum(np.maximum(steps[increasing] - 1, 0)))
+    machine = _missed_inside(stamps[:-1][increasing], steps[increasing] - 1, period_ns,
+                             machine_stalls)
     latency = (log_times - stamps) * 1e-9
     span = (int(stamps[-1]) - origin) * 1e-9
     rate = {
@@ -397,6 +404,7 @@ def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
         "gaps": [{"t": (int(stamps[i]) - origin) * 1e-9, "length": float(dt_ns[i]) * 1e-9,
                   "missed_ticks": int(steps[i]) - 1} for i in gap_rows],
         "missed_ticks": missed,
+        "machine_stall_ticks": machine,
         "latency_p50": float(np.percentile(latency, 50)),
         "latency_p99": float(np.percentile(latency, 99)),
         "latency_max": float(latency.max()),
@@ -412,12 +420,36 @@ def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0):
         longest = max(rate["gaps"], key=lambda g: g["length"], default=None)
         detail = (f"{missed} missed ticks; gaps longer than 2 periods: {len(rate['gaps'])}"
                   + (f", the longest {longest['length']:.4f} s at t = {longest['t']:.4f} s"
-                     if longest else ""))
+                     if longest else "")
+                  + (f"; {machine} of them while the machine stalled (a bare tick loop beside "
+                     f"the node missed ticks too), not counted" if machine_stalls else ""))
     else:
         detail = ""
     name = "no missed ticks" if allowed_missed == 0 else f"at most {allowed_missed} missed ticks"
-    report.checks.append(Check(name, missed <= allowed_missed, detail))
+    report.checks.append(Check(name, missed - machine <= allowed_missed, detail))
     return rate
+
+
+def _missed_inside(before_ns, missed, period_ns, windows):
+    """How many of the missed ticks lie inside one of the (begin_ns, end_ns) windows widened by
+    a period each side: after the setpoint stamped before_ns[i], ticks before_ns[i] + m*period
+    for m = 1 .. missed[i] were missed."""
+    margin = round(period_ns)
+    widened = sorted((int(begin) - margin, int(end) + margin) for begin, end in windows)
+    merged = []
+    for begin, end in widened:  # overlapping windows once
+        if merged and begin <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], end)
+        else:
+            merged.append([begin, end])
+    gaps = missed > 0
+    before_ns, missed = before_ns[gaps], missed[gaps]
+    inside = 0
+    for begin, end in merged:  # integer ns differences, then periods
+        first = np.maximum(1, np.ceil((begin - before_ns) / period_ns))
+        last = np.minimum(missed, np.floor((end - before_ns) / period_ns))
+        inside += int(np.maximum(0, last - first + 1).sum())
+    return inside
 
 
 def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):

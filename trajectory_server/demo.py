@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .stream import MachineWatch
+
 SERVER = "/trajectory_server"
 JOINTS = ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4"]
 
@@ -23,8 +25,9 @@ def _steps(deg):
 
 
 MISSED_TICKS_ALLOWED = 0.05
-"""The share of ticks the recorded stream may have missed (machine stalls: the node skips and
-counts them) for the demo's check to pass."""
+"""The share of ticks the recorded stream may have missed (the node skips and counts them) for
+the demo's check to pass, besides those a MachineWatch beside it missed too (the machine's own
+stalls: this kind of VM pauses now and then, once for 17 s)."""
 
 
 def run(out_dir="runs", rate_hz=100.0):
@@ -38,6 +41,7 @@ def run(out_dir="runs", rate_hz=100.0):
     print(f"starting the node (panda, {rate_hz:g} Hz, ROS_DOMAIN_ID="
           f"{os.environ['ROS_DOMAIN_ID']})", flush=True)
     recording = out_dir / time.strftime("demo_%Y%m%dT%H%M%SZ.mcap", time.gmtime())
+    watch = MachineWatch(rate_hz)
     server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
                                f"rate_hz:={rate_hz}", "-p", "record:=true", "-p",
                                f"record_path:={recording}"], stdout=subprocess.PIPE,
@@ -53,11 +57,14 @@ def run(out_dir="runs", rate_hz=100.0):
             server.wait(timeout=20)
         except subprocess.TimeoutExpired:
             server.kill()
-    return _verify(recording, out_dir, goals_ok)
+        machine = watch.report()
+        watch.close()
+    return _verify(recording, out_dir, goals_ok, machine)
 
 
-def _verify(path, out_dir, goals_ok):
-    """Check the recording offline, print the verdict, plot it."""
+def _verify(path, out_dir, goals_ok, machine):
+    """Check the recording offline, print the verdict, plot it. `machine`: the MachineWatch's
+    report."""
     from .check import check
     from .plotting import plot_recording
     from .recording import read_recording
@@ -65,10 +72,13 @@ def _verify(path, out_dir, goals_ok):
     recording = read_recording(path)
     ticks = len(recording.on("/joint_setpoints"))
     allowed = int(MISSED_TICKS_ALLOWED * ticks)
-    print(f"\nrecorded {len(recording.messages)} messages to {path}; "
-          f"trajectory_server check (allowing {allowed} missed ticks, "
-          f"{MISSED_TICKS_ALLOWED:.0%}: this kind of VM stalls now and then):")
-    report = check(path, {"max_missed_ticks": allowed})
+    longest = max((end - begin for begin, end in machine["stalls"]), default=0) * 1e-9
+    print(f"\na bare tick loop beside the node ({machine['scheduling']}) missed "
+          f"{machine['missed']} ticks, the longest stall {longest:.3f} s: the machine's own")
+    print(f"recorded {len(recording.messages)} messages to {path}; "
+          f"trajectory_server check (allowing {allowed} missed ticks, {MISSED_TICKS_ALLOWED:.0%}, "
+          f"besides the machine's):")
+    report = check(path, {"max_missed_ticks": allowed, "machine_stalls": machine["stalls"]})
     print(report.format())
     plot = out_dir / "demo_run.png"
     plot_recording(recording, plot)

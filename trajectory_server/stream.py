@@ -6,8 +6,12 @@ epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits th
 No ROS imports.
 """
 
+import json
 import os
+import subprocess
+import sys
 import threading
+import time
 
 MAX_SPIN_NS = 1_000_000
 """The last stretch before a deadline is busy-waited: a fifth of the period, at most 1 ms (on
@@ -105,3 +109,54 @@ class TickLoop:
             self.sent += 1
             k += 1
 
+
+
+class MachineWatch:
+    """A TickLoop with nothing to do, in a process of its own, beside a node at the same rate, on
+    the same clock and (if allowed) the same priority: the ticks it misses are the machine's own
+    stalls (the VM paused, the wall clock jumped), which no node escapes. `report()`: {'sent',
+    'missed', 'scheduling', 'stalls': [(begin_ns, end_ns), ...]}, the stalls being the windows
+    between the last tick before and the first tick after each run of missed ticks."""
+
+    def __init__(self, rate_hz, priority=50):
+        self.rate_hz = float(rate_hz)
+        self._process = subprocess.Popen(
+            [sys.executable, "-c", "from trajectory_server.stream import _watch; _watch()",
+             str(self.rate_hz), str(priority)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.pid = self._process.pid
+
+    def report(self):
+        self._process.stdin.write("\n")
+        self._process.stdin.flush()
+        report = json.loads(self._process.stdout.readline())
+        report["stalls"] = [tuple(window) for window in report["stalls"]]
+        return report
+
+    def close(self):
+        self._process.stdin.close()
+        self._process.wait(timeout=10)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.close()
+
+
+def _watch():
+    """MachineWatch's process: argv rate_hz, priority; a line on stdin asks for a report."""
+    stalls, last = [], None
+
+    def tick(k, deadline_ns):
+        nonlocal last
+        if last is not None and k > last + 1:
+            stalls.append((loop.deadline_ns(last), deadline_ns))
+        last = k
+
+    loop = TickLoop(float(sys.argv[1]), time.time_ns, tick, priority=int(sys.argv[2]))
+    loop.start()
+    for _ in sys.stdin:
+        print(json.dumps({"sent": loop.sent, "missed": loop.missed, "stalls": list(stalls),
+                          "scheduling": loop.scheduling}), flush=True)
+    loop.stop()
