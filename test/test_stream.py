@@ -120,3 +120,23 @@ def test_the_machine_watch_reports_a_stall_of_its_process_as_a_window():
     assert 0.58 <= (end - begin) * 1e-9 <= (after_ns - before_ns) * 1e-9 + 0.2  # slow resume
     assert report["missed"] >= 58
     assert report["scheduling"] == "normal"
+
+
+@pytest.mark.parametrize("step_s", [10.0, -10.0])
+def test_a_step_of_the_system_clock_neither_jumps_nor_freezes_the_stream(ros, monkeypatch, step_s):
+    """The node paces itself on the monotonic clock: a system clock stepped 10 s forward would
+    otherwise skip ~1000 ticks at 100 Hz, and one stepped back would stop the stream for 10 s."""
+    from trajectory_server.node import TrajectoryServer
+    node = TrajectoryServer(namespace="/clock_step")
+    try:
+        time.sleep(0.3)
+        sent, missed, now_ns = node._loop.sent, node._loop.missed, node._now_ns()
+        real_time_ns = time.time_ns
+        monkeypatch.setattr(time, "time_ns", lambda: real_time_ns() + round(step_s * 1e9))
+        time.sleep(0.5)
+        assert node._loop.sent - sent >= 25           # 50 due; this VM pauses now and then
+        assert node._loop.missed - missed <= 25
+        assert abs(node._now_ns() - now_ns - 0.5e9) < 0.2e9
+    finally:
+        node.shutdown()
+        node.destroy_node()

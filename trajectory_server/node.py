@@ -6,14 +6,14 @@ Topics and services (relative to the node, so namespaces and remaps work):
   ~/status               diagnostic_msgs/DiagnosticStatus     every goal event, and state at 1 Hz
   ~/planned_trajectory   trajectory_msgs/JointTrajectory      the accepted plan (transient local)
   ~/cancel               std_srvs/Trigger                     brake to rest and hold
-Units: radians, seconds; every stamp is on the node's ROS clock.
+Units: radians, seconds; every stamp is on the node's ROS clock (the system clock as of start-up,
+advanced by the monotonic clock: see stream.stream_clock).
 """
 
 import itertools
 import math
 import sys
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +37,7 @@ from .cartesian import CartesianSettings
 from .motion import (GoalRejected, JointGoal, Limits, Motion, Settings, brake_motion,
                      plan_cartesian_motion, plan_joint_goal)
 from .robot import load_robot
-from .stream import TickLoop
+from .stream import TickLoop, stream_clock
 
 NODE_NAME = "trajectory_server"
 STATE_PERIOD = 1.0  # seconds between `event: state` statuses
@@ -173,6 +173,7 @@ class TrajectoryServer(Node):
         self._warm_up()
         self._state_timer = self.create_timer(STATE_PERIOD, self._publish_state)
         priority = self.get_parameter("thread_priority").value
+        self._now_ns = stream_clock()  # the ROS clock (system time; sim time is not supported)
         self._loop = TickLoop(self.rate_hz, self._now_ns, self._on_tick, priority=priority)
         self._epoch_ns = self._loop.epoch_ns
         self._loop.start()
@@ -316,10 +317,6 @@ class TrajectoryServer(Node):
         return settings, limits
 
     # --- time ----------------------------------------------------------------------------------
-
-    def _now_ns(self):
-        """The ROS clock in nanoseconds: the system clock (sim time is not supported)."""
-        return time.time_ns()
 
     def _seconds(self, ns):
         """ROS clock nanoseconds -> seconds since the stream epoch."""

@@ -22,6 +22,15 @@ START_DELAY_NS = 50_000_000
 missed ticks."""
 
 
+def stream_clock():
+    """A clock (integer ns) that reads the system clock (the ROS clock) as of its making and
+    advances with the monotonic clock, as ros2_control's loop paces itself on a steady clock: a
+    step of the system clock (NTP, a VM restored) then neither freezes nor jumps the stream; its
+    stamps differ from the system clock by that step afterwards."""
+    offset_ns = time.time_ns() - time.monotonic_ns()
+    return lambda: time.monotonic_ns() + offset_ns
+
+
 def realtime_priority(priority):
     """Put the calling thread under SCHED_FIFO at `priority` (1-99), as ros2_control's controller
     manager does for its loop: it then preempts the ordinary threads of every process on its core
@@ -114,7 +123,7 @@ class TickLoop:
 class MachineWatch:
     """A TickLoop with nothing to do, in a process of its own, beside a node at the same rate, on
     the same clock and (if allowed) the same priority: the ticks it misses are the machine's own
-    stalls (the VM paused, the wall clock jumped), which no node escapes. `report()`: {'sent',
+    stalls (the VM paused), which no node escapes. `report()`: {'sent',
     'missed', 'scheduling', 'stalls': [(begin_ns, end_ns), ...]}, the stalls being the windows
     between the last tick before and the first tick after each run of missed ticks."""
 
@@ -154,7 +163,7 @@ def _watch():
             stalls.append((loop.deadline_ns(last), deadline_ns))
         last = k
 
-    loop = TickLoop(float(sys.argv[1]), time.time_ns, tick, priority=int(sys.argv[2]))
+    loop = TickLoop(float(sys.argv[1]), stream_clock(), tick, priority=int(sys.argv[2]))
     loop.start()
     for _ in sys.stdin:
         print(json.dumps({"sent": loop.sent, "missed": loop.missed, "stalls": list(stalls),
