@@ -206,6 +206,26 @@ def latency(node, trials=20):
     return np.array(results[1:])
 
 
+def plan_after_idle(pause=0.1, trials=20):
+    """Median us of planning the latency goal (quintic from the limits, joint 1 of 7 by 0.3 rad)
+    in this process, back to back and each after `pause` s asleep: on this VM code that has not
+    run for ~10 ms or more runs several times slower (caches gone cold), a busy-wait pause too."""
+    from trajectory_server.interpolation import plan
+    positions = np.zeros((2, 7))
+    positions[1, 0] = 0.3
+    limits = dict(max_velocity=np.full(7, 2.175), max_acceleration=np.full(7, 15.0))
+    medians = []
+    for wait in (0.0, pause):
+        seconds = []
+        for _ in range(trials):
+            time.sleep(wait)
+            began = time.perf_counter()
+            plan(positions, None, "quintic", **limits)
+            seconds.append(time.perf_counter() - began)
+        medians.append(np.median(seconds) * 1e6)
+    return medians
+
+
 def row(publisher, rate, result, missed):
     print(f"| {publisher} | {rate:g} | {result['delivered']:.1f} | {missed} | "
           f"{result['p50']:.1f} | {result['p99']:.0f} | {result['max']:.0f} | "
@@ -258,7 +278,10 @@ def main():
         if lat is not None and len(lat):
             print(f"\nlatency goal -> first setpoint of its plan at {rate:g} Hz over {len(lat)} "
                   f"goals from rest: median {np.median(lat) * 1e3:.2f} ms, max "
-                  f"{lat.max() * 1e3:.2f} ms (target <= {1e3 / rate + 1:.1f} ms)\n")
+                  f"{lat.max() * 1e3:.2f} ms (target <= {1e3 / rate + 1:.1f} ms)")
+            hot, cold = plan_after_idle()
+            print(f"its plan alone in this process: {hot:.0f} us back to back, {cold:.0f} us "
+                  f"after 0.1 s idle\n")
     node.destroy_node()
     rclpy.try_shutdown()
 
