@@ -99,8 +99,10 @@ class Trajectory:
 
     def polynomials(self, joint):
         """(breaks (M+1,), coefficients (M, D+1)) of one joint's position: on [breaks[m],
-        breaks[m+1]] it is sum_k coefficients[m, k] (t - breaks[m])**k."""
-        return self._polynomial.breaks, self._polynomial.position[:, joint, :]
+        breaks[m+1]] it is sum_k coefficients[m, k] (t - breaks[m])**k. The breaks are the
+        joint's own where the joints' differ (LSPB blends, synchronize=False)."""
+        breaks = self._polynomial.breaks
+        return breaks if breaks.ndim == 1 else breaks[joint], self._polynomial.position[:, joint, :]
 
 
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
@@ -472,7 +474,7 @@ class _LSPB:
         def make_polynomial():
             durations, acc = lspb.piece_profile(b)
             breaks, coeffs = _constant_acceleration_pieces(q[0], v0, durations, acc)
-            return PiecewisePolynomial.from_joints(breaks, coeffs, q[-1])
+            return PiecewisePolynomial(breaks, coeffs, q[-1])
 
         def worst(which, limit):
             """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
@@ -513,7 +515,7 @@ def stop(position, velocity, max_acceleration):
     deceleration = -np.sign(v0)[None] * np.where(np.isfinite(a_max), a_max, 0.0)
     breaks, coeffs = _constant_acceleration_pieces(q0, v0, duration, deceleration)
     q_rest = q0 + 0.5 * v0 * duration[0]
-    return Trajectory("stop", PiecewisePolynomial.from_joints(breaks, coeffs, q_rest),
+    return Trajectory("stop", PiecewisePolynomial(breaks, coeffs, q_rest),
                       np.stack([q0, q_rest]), np.concatenate([np.zeros_like(duration), duration]),
                       1.0)
 
@@ -528,7 +530,7 @@ def _knot_times(durations):
 
 def _polynomial(coeffs, knot_times, q_final):
     """Segments (N-1, J, D+1) between knot times (N, J) as one PiecewisePolynomial."""
-    return PiecewisePolynomial.from_joints(knot_times.T, coeffs, q_final)
+    return PiecewisePolynomial(knot_times.T, coeffs, q_final)
 
 
 # --- limits ----------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ joints. numpy and scipy only; no ROS imports.
 """
 
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -297,18 +297,6 @@ def largest_peaks(bounds, floor):
     return peaks.max(axis=0), peaks.argmax(axis=0)
 
 
-def shift_origin(coeffs, offset):
-    """Coefficients (..., D+1) of p in powers of t, in place -> those of p(offset + s) in powers
-    of s (Taylor shift by Horner's scheme: a_k += offset a_(k+1), D times)."""
-    d = coeffs.shape[-1] - 1
-    term = np.empty(np.shape(offset))
-    for i in range(d):
-        for k in range(d - 1, i - 1, -1):
-            np.multiply(offset, coeffs[..., k + 1], out=term)
-            coeffs[..., k] += term
-    return coeffs
-
-
 @lru_cache(maxsize=None)
 def _derivative_matrix(d1):
     """(D+1, 3 (D+1)): ascending coefficients a_i of p @ it = columns (r, k) of the coefficient
@@ -320,12 +308,36 @@ def _derivative_matrix(d1):
     return matrix.reshape(d1, 3 * d1)
 
 
-class PiecewisePolynomial:
-    """All joints of a trajectory on one set of breakpoints, sampled for position, velocity and
-    acceleration together.
+def _runs(groups, t, tc):
+    """For times t sorted (K >= 64) with runs of 16 or more in a segment on average: per group of
+    breaks (G, M+1), the start and the length of each segment's run in tc (t clipped to the
+    breaks), the last segment's from its start on. Else None."""
+    if len(t) < 64 or not np.all(t[1:] >= t[:-1]):  # NaN is not sorted either
+        return None
+    starts = [np.searchsorted(tc, b[:-1]) for b in groups]
+    counts = [np.diff(lo, append=len(t)) for lo in starts]
+    if sum(map(np.count_nonzero, counts)) * 16 > len(t) * len(groups):
+        return None
+    return list(zip(starts, counts))
 
-    breaks (M+1,) seconds from 0; position (M, J, D+1) ascending coefficients per segment and
-    joint; final_positions (J,) the positions held exactly from the last break on.
+
+def _powers(dt, d1):
+    """(D+1, ...) array of 1, dt, dt^2, ..., dt^D, by repeated products."""
+    powers = np.empty((d1,) + dt.shape)
+    powers[0] = 1.0
+    if d1 > 1:
+        powers[1] = dt
+        for k in range(2, d1):
+            np.multiply(powers[k - 1], dt, out=powers[k])
+    return powers
+
+
+class PiecewisePolynomial:
+    """All joints of a trajectory, sampled for position, velocity and acceleration together.
+
+    breaks (M+1,) seconds from 0, shared by all joints, or (J, M+1), each joint's own (kept as
+    one row when all rows are equal); position (M, J, D+1) ascending coefficients per segment
+    and joint; final_positions (J,) the positions held exactly from a joint's last break on.
     Velocity and acceleration coefficients are derived once, in one matrix product for all
     segments, and packed so that one more per segment evaluates all three for every joint:
     packed[m] @ [1, dt, ..., dt^D] gives p, v, a of joint 0, then of joint 1, ...
@@ -333,7 +345,10 @@ class PiecewisePolynomial:
 
     def __init__(self, breaks, position, final_positions):
         m, j, d1 = position.shape
-        self.breaks = np.asarray(breaks, dtype=float)
+        breaks = np.asarray(breaks, dtype=float)
+        if breaks.ndim == 2 and (breaks == breaks[:1]).all():
+            breaks = breaks[0]
+        self.breaks = breaks
         self.position = position
         # (M, 3J, D+1): rows p, v, a of each joint; the powers of dt across.
         self._packed = (position.reshape(m * j, d1) @ _derivative_matrix(d1)).reshape(m, 3 * j, d1)
@@ -341,68 +356,47 @@ class PiecewisePolynomial:
         hold[:, 0] = final_positions
         self._hold = hold.ravel()
 
-    @classmethod
-    def from_joints(cls, joint_breaks, position, final_positions):
-        """Joints with breakpoints of their own, joint_breaks (J, M+1) from 0 and position
-        (M, J, D+1), merged onto the union of the breakpoints. A joint holds its final position
-        after its own last break.
-
-        One sort of all the breaks gives each one's place in the union; each piece is taken for
-        every merged segment it covers and re-expanded around the segment's start
-        (`shift_origin`).
-        """
-        if (joint_breaks == joint_breaks[:1]).all():
-            return cls(joint_breaks[0], position, final_positions)
-        j, n = joint_breaks.shape
-        every = joint_breaks.ravel()
-        order = np.argsort(every, kind="stable")
-        ordered = every[order]
-        distinct = np.empty(len(every), dtype=bool)
-        distinct[0] = True
-        np.not_equal(ordered[1:], ordered[:-1], out=distinct[1:])
-        breaks = ordered[distinct]
-        place = np.empty(len(every), dtype=np.intp)  # of each joint's break in the union
-        place[order] = np.cumsum(distinct) - 1
-        place = place.reshape(j, n)
-        covered = np.empty((j, n), dtype=np.intp)  # merged segments in each piece
-        np.subtract(place[:, 1:], place[:, :-1], out=covered[:, :-1])
-        np.subtract(len(breaks) - 1, place[:, -1], out=covered[:, -1])
-        # Coefficient planes of each joint's pieces, a last one holding its final position from
-        # its last break on, taken for each merged segment they cover, with their starts.
-        planes = np.zeros((position.shape[-1], j, n))
-        planes[:, :, :-1] = position.transpose(2, 1, 0)
-        planes[0, :, -1] = final_positions
-        covering = np.repeat(np.arange(j * n), covered.ravel()).reshape(j, -1).T
-        coeffs = np.moveaxis(np.take(planes.reshape(len(planes), -1), covering, axis=1), 0, -1)
-        shift_origin(coeffs, breaks[:-1, None] - np.take(every, covering))
-        return cls(breaks, coeffs, final_positions)
+    @cached_property
+    def _group_time_breaks(self):
+        """The breaks of every group in one sorted array, for one search: g + 1j t of break t
+        of group g, as complex numbers sort by real part, then imaginary part."""
+        groups = np.atleast_2d(self.breaks)
+        return (np.arange(len(groups))[:, None] + 1j * groups).ravel()
 
     def peaks(self):
         """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
-        h = np.diff(self.breaks)[:, None]
+        h = np.diff(np.atleast_2d(self.breaks), axis=1).T
         velocity = derivative(self.position)
         return tuple(largest_peaks(peak_bounds(c, h), 0.0)[0]
                      for c in (velocity, derivative(velocity)))
 
     def sample(self, t):
-        """(K,) seconds -> (K, 3, J): positions, velocities and accelerations."""
-        breaks, packed = self.breaks, self._packed
-        tc = np.clip(t, 0.0, breaks[-1])
-        index = np.searchsorted(breaks, tc, side="right") - 1
-        np.minimum(index, len(packed) - 1, out=index)
-        powers = np.empty((packed.shape[2], len(t)))  # (D+1, K): dt^k down the rows
-        powers[0] = 1.0
-        if len(powers) > 1:
-            np.subtract(tc, breaks[index], out=powers[1])
-            for k in range(2, len(powers)):
-                np.multiply(powers[k - 1], powers[1], out=powers[k])
-        starts = np.flatnonzero(np.diff(index)) + 1
-        if len(t) < 64 or len(starts) * 16 > len(t) or np.any(index[starts] < index[starts - 1]):
-            out = np.einsum("dk,kcd->ck", powers, packed[index])
-        else:  # sorted times, long runs in each segment: one small matrix product per run
-            out = np.empty((packed.shape[1], len(t)))
-            bounds = np.concatenate([[0], starts, [len(t)]])
-            for lo, hi in zip(bounds[:-1], bounds[1:]):
-                np.matmul(packed[index[lo]], powers[:, lo:hi], out=out[:, lo:hi])
-        out[:, t >= breaks[-1]] = self._hold[:, None]
+        """(K,) seconds -> (K, 3, J): positions, velocities and accelerations.
+
+        The joints go in G groups that share breaks: all of them, or each on its own. Sorted
+        times with long runs in each segment take one small matrix product per run and group,
+        others one product per sample.
+        """
+        groups = np.atleast_2d(self.breaks)  # (G, M+1)
+        m, _, d1 = self._packed.shape
+        packed = self._packed.reshape(m, len(groups), -1, d1)  # (M, G, 3J/G, D+1)
+        hold = self._hold.reshape(len(groups), -1, 1)
+        tc = np.clip(t, 0.0, groups[:, -1].max())
+        runs = _runs(groups, t, tc)
+        if runs is not None:
+            out = np.empty((len(groups), packed.shape[2], len(t)))
+            for g, (b, (lo, counts)) in enumerate(zip(groups, runs)):
+                powers = _powers(tc - np.repeat(b[:-1], counts), d1)
+                for segment, (start, count) in enumerate(zip(lo.tolist(), counts.tolist())):
+                    if count:
+                        run = slice(start, start + count)
+                        np.matmul(packed[segment, g], powers[:, run], out=out[g, :, run])
+                out[g, :, np.searchsorted(t, b[-1]):] = hold[g]
+        else:
+            rows = np.arange(len(groups))[:, None]
+            index = np.searchsorted(self._group_time_breaks, rows + 1j * tc, side="right")
+            index = np.minimum(index - rows * groups.shape[1] - 1, m - 1)  # in its group
+            powers = _powers(tc - groups[rows, index], d1)  # (D+1, G, K)
+            out = np.einsum("dgk,gkrd->grk", powers, packed[index, rows])
+            np.copyto(out, hold, where=(t >= groups[:, -1:])[:, None])
         return out.reshape(-1, 3, len(t)).transpose(2, 1, 0)
