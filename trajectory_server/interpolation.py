@@ -472,9 +472,7 @@ class _LSPB:
         stretch = lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
-            durations, acc = lspb.piece_profile(b)
-            breaks, coeffs = _constant_acceleration_pieces(q[0], v0, durations, acc)
-            return PiecewisePolynomial(breaks, coeffs, q[-1])
+            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
 
         def worst(which, limit):
             """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
@@ -491,18 +489,6 @@ class _LSPB:
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
 
-def _constant_acceleration_pieces(q0, v0, durations, accelerations):
-    """Joints from q0 at v0 (J,) through pieces of constant acceleration, durations (P, J):
-    breaks (J, P+1) and coefficients (P, J, 3)."""
-    durations = np.maximum(durations, 0.0)  # rounding noise only: larger overlaps were rejected
-    zero = np.zeros((1, len(q0)))
-    v = v0 + np.concatenate([zero, np.cumsum(accelerations * durations, axis=0)])
-    p = q0 + np.concatenate([zero, np.cumsum(v[:-1] * durations + 0.5 * accelerations
-                                             * durations * durations, axis=0)])
-    coeffs = np.stack([p[:-1], v[:-1], 0.5 * accelerations], axis=-1)
-    return np.concatenate([zero, np.cumsum(durations, axis=0)]).T, coeffs
-
-
 def stop(position, velocity, max_acceleration):
     """Bring joints at `position` (J,) rad moving at `velocity` (J,) rad/s to rest at constant
     deceleration max_acceleration (J,) rad/s^2, each in |v|/a seconds, then hold: the brake used
@@ -511,13 +497,13 @@ def stop(position, velocity, max_acceleration):
     q0 = np.asarray(position, dtype=float)
     v0 = np.asarray(velocity, dtype=float)
     a_max = _limit(max_acceleration, len(q0), "max_acceleration")
-    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)[None]
-    deceleration = -np.sign(v0)[None] * np.where(np.isfinite(a_max), a_max, 0.0)
-    breaks, coeffs = _constant_acceleration_pieces(q0, v0, duration, deceleration)
-    q_rest = q0 + 0.5 * v0 * duration[0]
-    return Trajectory("stop", PiecewisePolynomial(breaks, coeffs, q_rest),
-                      np.stack([q0, q_rest]), np.concatenate([np.zeros_like(duration), duration]),
-                      1.0)
+    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)
+    deceleration = -np.sign(v0) * np.where(np.isfinite(a_max), a_max, 0.0)
+    times = np.stack([np.zeros_like(duration), duration])  # one piece per joint
+    coeffs = np.stack([q0, v0, 0.5 * deceleration], axis=-1)[None]
+    q_rest = q0 + 0.5 * v0 * duration
+    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest), np.stack([q0, q_rest]),
+                      times, 1.0)
 
 
 def _knot_times(durations):

@@ -183,11 +183,24 @@ def midpoint_knots(positions, durations):
     return q, np.repeat(0.5 * durations, 2, axis=0)
 
 
-def piece_profile(b):
-    """The blends and linear parts in time order: durations and constant accelerations, (2N-1, J)."""
+def pieces(b, q0, v0):
+    """The blends and linear parts in time order as pieces of constant acceleration, from q0 at
+    v0 (J,): breaks (J, 2N) and coefficients (2N-1, J, 3) p_k, v_k, a_k / 2 of each piece k,
+    summing v_(k+1) = v_k + a_k d_k and p_(k+1) = p_k + v_k d_k + a_k d_k^2 / 2 (a_k = 0 on the
+    linear parts, so the velocity changes in the blends only)."""
     n, j = b.blend_times.shape
-    durations = np.empty((2 * n - 1, j))
-    accelerations = np.zeros((2 * n - 1, j))
-    durations[0::2], durations[1::2] = b.blend_times, b.linear_times
-    accelerations[0::2] = np.where(b.blend_times > 0, b.accelerations, 0.0)
-    return durations, accelerations
+    d = np.empty((2 * n - 1, j))  # durations; negative ones are rounding noise (larger misfit)
+    np.maximum(b.blend_times, 0.0, out=d[0::2])
+    np.maximum(b.linear_times, 0.0, out=d[1::2])
+    breaks = np.zeros((j, 2 * n))
+    np.cumsum(d, axis=0, out=breaks[:, 1:].T)
+    coeffs = np.zeros((2 * n - 1, j, 3))
+    p, v, half_a = coeffs[..., 0], coeffs[..., 1], coeffs[..., 2]
+    a = np.where(b.blend_times > 0, b.accelerations, 0.0)
+    np.multiply(0.5, a, out=half_a[0::2])
+    v[0] = v0
+    np.add(v0, np.cumsum(a[:-1] * d[0:-1:2], axis=0), out=v[1::2])  # after each blend
+    v[2::2] = v[1::2]
+    np.cumsum((v * d + half_a * d * d)[:-1], axis=0, out=p[1:])
+    p += q0
+    return breaks, coeffs
