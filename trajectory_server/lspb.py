@@ -14,6 +14,9 @@ PSEUDO_VIA_FRACTION = 0.25
 waypoint they replace (see `pseudo_via_points`)."""
 
 
+_FIRST_LAST_SIGNS = np.array([[1.0], [-1.0]])
+
+
 @dataclass(frozen=True)
 class Blends:
     """The lecture's multi-segment quantities, per joint.
@@ -49,8 +52,8 @@ def blends(positions, durations, acceleration, start_velocity=None):
     """
     q = np.asarray(positions, dtype=float)
     td = np.asarray(durations, dtype=float)
-    a = np.broadcast_to(np.asarray(acceleration, dtype=float), q.shape[1:])
-    dq = np.diff(q, axis=0)
+    a = np.asarray(acceleration, dtype=float)
+    dq = q[1:] - q[:-1]
     n = q.shape[0]
     v0 = np.zeros(q.shape[1]) if start_velocity is None else start_velocity
     if n == 2 and np.any(v0 != 0):
@@ -67,27 +70,25 @@ def blends(positions, durations, acceleration, start_velocity=None):
         velocities = dq / td
         acc = np.empty_like(q)
         tk = np.empty_like(q)
-        excess = dq[0] - v0 * td[0]  # what the first blend must add to coasting at v_0
-        acc[0] = np.sign(excess) * a
-        tk[0] = _end_blend_time(td[0], excess, acc[0])
+        # Rows [::n - 1] of the knots and [::n - 2] of the segments are the first and the last.
+        excess = dq[::n - 2] * _FIRST_LAST_SIGNS  # q_2 - q_1, q_{n-1} - q_n
+        excess[0] -= v0 * td[0]  # what the first blend must add to coasting at v_0
+        np.multiply(np.sign(excess), a, out=acc[::n - 1])
+        tk[::n - 1] = _end_blend_time(td[::n - 2], excess, a)
         velocities[0] = v0 + acc[0] * tk[0]
-        acc[-1] = np.sign(-dq[-1]) * a
-        tk[-1] = _end_blend_time(td[-1], -dq[-1], acc[-1])
         velocities[-1] = np.where(tk[-1] > 0, dq[-1] / (td[-1] - tk[-1] / 2), 0.0)
-        change = np.diff(velocities, axis=0)
-        acc[1:-1] = np.sign(change) * a
-        tk[1:-1] = np.where(change != 0, change / acc[1:-1], 0.0)
+        change = velocities[1:] - velocities[:-1]
+        np.multiply(np.sign(change), a, out=acc[1:-1])
+        tk[1:-1] = np.where(change != 0, np.abs(change) / a, 0.0)  # (v_kl - v_jk) / a_k
     linear = td - (tk[:-1] + tk[1:]) / 2
-    linear[0] -= tk[0] / 2
-    linear[-1] -= tk[-1] / 2
+    linear[::n - 2] -= tk[::n - 1] / 2
     return Blends(accelerations=acc, blend_times=tk, velocities=velocities, linear_times=linear)
 
 
-def _end_blend_time(td, dq, signed_acc):
-    """t = t_d - sqrt(t_d^2 - 2 dq / a): the first-segment formula, and with dq = q_{n-1} - q_n the
-    last one's."""
-    return np.where(dq != 0, td - np.sqrt(td * td - 2 * dq / np.where(dq != 0, signed_acc, 1.0)),
-                    0.0)
+def _end_blend_time(td, dq, a):
+    """t = t_d - sqrt(t_d^2 - 2 dq / a_1) with a_1 = SGN(dq)|a|, so 2 dq / a_1 = 2|dq|/|a| (0 for
+    dq = 0, whatever a): the first-segment formula, and with dq = q_{n-1} - q_n the last one's."""
+    return np.where(dq != 0, td - np.sqrt(td * td - 2 * np.abs(dq) / a), 0.0)
 
 
 def stretch_needed(b, durations, must_contain=None):
@@ -105,8 +106,7 @@ def stretch_needed(b, durations, must_contain=None):
         left, right = b.blend_times[:-1], b.blend_times[1:]
         half = np.maximum(left, right) / durations
         need = np.where(must_contain[:, None], np.fmax(need, np.sqrt(half)), need)
-    need = np.where(np.isnan(b.blend_times[:-1]) | np.isnan(b.blend_times[1:]), np.inf, need)
-    return np.where(np.isnan(need), np.inf, need)
+    return np.where(np.isnan(need), np.inf, need)  # NaN: a blend time is (impossible blends)
 
 
 def problems(b, durations, must_contain=None):
