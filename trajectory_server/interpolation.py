@@ -206,7 +206,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
     else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
-    if np.any(misfit > 0):
+    if (misfit > 0).any():
         # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
         while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
@@ -334,16 +334,16 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
 def _durations_from_limits(method, q, v_max, a_max, synchronize):
     """Per-segment rest-to-rest minimum durations (N-1, J) of each joint, or (N-1, 1) of the
     slowest."""
-    if np.all(np.isinf(v_max)):
+    if np.isinf(v_max).all():
         raise TrajectoryError("max_velocity: times=None needs velocity limits to take the time "
                               "from", reason="missing_limit", field="max_velocity")
-    if method != "linear" and np.all(np.isinf(a_max)):
+    if method != "linear" and np.isinf(a_max).all():
         field = "max_acceleration (or blend_acceleration)" if method == "lspb" else \
             "max_acceleration"
         raise TrajectoryError(f"{field}: times=None with method {method!r} needs acceleration "
                               f"limits to take the time from", reason="missing_limit",
                               field="max_acceleration")
-    d = np.abs(np.diff(q, axis=0))
+    d = np.abs(q[1:] - q[:-1])
     with np.errstate(invalid="ignore", divide="ignore"):
         if method == "linear":
             h = d / v_max
@@ -464,7 +464,7 @@ class _LSPB:
         elif len(q) == 2 and np.any(v0 != 0):
             q, h = lspb.midpoint_knots(q, h)
         blend = self.blend
-        if not np.all(np.isfinite(blend)):  # neither blend_acceleration nor max_acceleration
+        if not np.isfinite(blend).all():  # neither blend_acceleration nor max_acceleration
             blend = np.where(np.isfinite(blend), blend, [
                 DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
                 for k in range(q.shape[1])])
@@ -530,7 +530,7 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     from the limits, or the blends run at max_acceleration and on_limit is "scale").
     """
     blend_stretch = candidate.blend_stretch
-    if blend_stretch is not None and np.any(blend_stretch > 1 + _LIMIT_TOLERANCE):
+    if blend_stretch is not None and (blend_stretch > 1 + _LIMIT_TOLERANCE).any():
         if not stretch_blends:
             candidate.raise_if_infeasible()
         return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
