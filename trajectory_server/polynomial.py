@@ -321,14 +321,12 @@ def _runs(groups, t, tc):
     return list(zip(starts, counts))
 
 
-def _powers(dt, d1):
-    """(D+1, ...) array of 1, dt, dt^2, ..., dt^D, by repeated products."""
-    powers = np.empty((d1,) + dt.shape)
+def _powers(powers):
+    """powers (D+1, ...) with dt in row 1 -> 1, dt, dt^2, ..., dt^D down the rows, by repeated
+    products."""
     powers[0] = 1.0
-    if d1 > 1:
-        powers[1] = dt
-        for k in range(2, d1):
-            np.multiply(powers[k - 1], dt, out=powers[k])
+    for k in range(2, len(powers)):
+        np.multiply(powers[k - 1], powers[1], out=powers[k])
     return powers
 
 
@@ -337,7 +335,8 @@ class PiecewisePolynomial:
 
     breaks (M+1,) seconds from 0, shared by all joints, or (J, M+1), each joint's own (kept as
     one row when all rows are equal); position (M, J, D+1) ascending coefficients per segment
-    and joint; final_positions (J,) the positions held exactly from a joint's last break on.
+    and joint, D >= 1; final_positions (J,) the positions held exactly from a joint's last break
+    on.
     Velocity and acceleration coefficients are derived once, in one matrix product for all
     segments, and packed so that one more per segment evaluates all three for every joint:
     packed[m] @ [1, dt, ..., dt^D] gives p, v, a of joint 0, then of joint 1, ...
@@ -385,8 +384,10 @@ class PiecewisePolynomial:
         runs = _runs(groups, t, tc)
         if runs is not None:
             out = np.empty((len(groups), packed.shape[2], len(t)))
+            powers = np.empty((d1, len(t)))
             for g, (b, (lo, counts)) in enumerate(zip(groups, runs)):
-                powers = _powers(tc - np.repeat(b[:-1], counts), d1)
+                np.subtract(tc, np.repeat(b[:-1], counts), out=powers[1])
+                _powers(powers)
                 for segment, (start, count) in enumerate(zip(lo.tolist(), counts.tolist())):
                     if count:
                         run = slice(start, start + count)
@@ -396,7 +397,9 @@ class PiecewisePolynomial:
             rows = np.arange(len(groups))[:, None]
             index = np.searchsorted(self._group_time_breaks, rows + 1j * tc, side="right")
             index = np.minimum(index - rows * groups.shape[1] - 1, m - 1)  # in its group
-            powers = _powers(tc - groups[rows, index], d1)  # (D+1, G, K)
+            powers = np.empty((d1,) + index.shape)  # (D+1, G, K)
+            np.subtract(tc, groups[rows, index], out=powers[1])
+            _powers(powers)
             out = np.einsum("dgk,gkrd->grk", powers, packed[index, rows])
             np.copyto(out, hold, where=(t >= groups[:, -1:])[:, None])
         return out.reshape(-1, 3, len(t)).transpose(2, 1, 0)
