@@ -106,7 +106,7 @@ def stretch_needed(b, durations, must_contain=None):
         left, right = b.blend_times[:-1], b.blend_times[1:]
         half = np.maximum(left, right) / durations
         need = np.where(must_contain[:, None], np.fmax(need, np.sqrt(half)), need)
-    return np.where(np.isnan(need), np.inf, need)  # NaN: a blend time is (impossible blends)
+    return np.where(np.isnan(need), np.inf, need)  # NaN from a NaN (impossible) blend time
 
 
 def problems(b, durations, must_contain=None):
@@ -189,7 +189,7 @@ def pieces(b, q0, v0):
     summing v_(k+1) = v_k + a_k d_k and p_(k+1) = p_k + v_k d_k + a_k d_k^2 / 2 (a_k = 0 on the
     linear parts, so the velocity changes in the blends only)."""
     n, j = b.blend_times.shape
-    d = np.empty((2 * n - 1, j))  # durations; negative ones are rounding noise (larger misfit)
+    d = np.empty((2 * n - 1, j))  # durations; < 0 only by rounding (larger overlaps fail)
     np.maximum(b.blend_times, 0.0, out=d[0::2])
     np.maximum(b.linear_times, 0.0, out=d[1::2])
     breaks = np.zeros((j, 2 * n))
