@@ -99,8 +99,10 @@ class Trajectory:
 
     def polynomials(self, joint):
         """(breaks (M+1,), coefficients (M, D+1)) of one joint's position: on [breaks[m],
-        breaks[m+1]] it is sum_k coefficients[m, k] (t - breaks[m])**k."""
-        return self._polynomial.breaks, self._polynomial.position[:, joint, :]
+        breaks[m+1]] it is sum_k coefficients[m, k] (t - breaks[m])**k. The breaks are the
+        joint's own where the joints' differ (LSPB blends, synchronize=False)."""
+        breaks = self._polynomial.breaks
+        return breaks if breaks.ndim == 1 else breaks[joint], self._polynomial.position[:, joint, :]
 
 
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
@@ -204,7 +206,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
     else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
-    if np.any(misfit > 0):
+    if (misfit > 0).any():
         # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
         while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
@@ -332,16 +334,16 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
 def _durations_from_limits(method, q, v_max, a_max, synchronize):
     """Per-segment rest-to-rest minimum durations (N-1, J) of each joint, or (N-1, 1) of the
     slowest."""
-    if np.all(np.isinf(v_max)):
+    if np.isinf(v_max).all():
         raise TrajectoryError("max_velocity: times=None needs velocity limits to take the time "
                               "from", reason="missing_limit", field="max_velocity")
-    if method != "linear" and np.all(np.isinf(a_max)):
+    if method != "linear" and np.isinf(a_max).all():
         field = "max_acceleration (or blend_acceleration)" if method == "lspb" else \
             "max_acceleration"
         raise TrajectoryError(f"{field}: times=None with method {method!r} needs acceleration "
                               f"limits to take the time from", reason="missing_limit",
                               field="max_acceleration")
-    d = np.abs(np.diff(q, axis=0))
+    d = np.abs(q[1:] - q[:-1])
     with np.errstate(invalid="ignore", divide="ignore"):
         if method == "linear":
             h = d / v_max
@@ -462,7 +464,7 @@ class _LSPB:
         elif len(q) == 2 and np.any(v0 != 0):
             q, h = lspb.midpoint_knots(q, h)
         blend = self.blend
-        if not np.all(np.isfinite(blend)):  # neither blend_acceleration nor max_acceleration
+        if not np.isfinite(blend).all():  # neither blend_acceleration nor max_acceleration
             blend = np.where(np.isfinite(blend), blend, [
                 DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
                 for k in range(q.shape[1])])
@@ -470,9 +472,7 @@ class _LSPB:
         stretch = lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
-            durations, acc = lspb.piece_profile(b)
-            breaks, coeffs = _constant_acceleration_pieces(q[0], v0, durations, acc)
-            return PiecewisePolynomial.from_joints(breaks, coeffs, q[-1])
+            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
 
         def worst(which, limit):
             """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
@@ -489,18 +489,6 @@ class _LSPB:
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
 
-def _constant_acceleration_pieces(q0, v0, durations, accelerations):
-    """Joints from q0 at v0 (J,) through pieces of constant acceleration, durations (P, J):
-    breaks (J, P+1) and coefficients (P, J, 3)."""
-    durations = np.maximum(durations, 0.0)  # rounding noise only: larger overlaps were rejected
-    zero = np.zeros((1, len(q0)))
-    v = v0 + np.concatenate([zero, np.cumsum(accelerations * durations, axis=0)])
-    p = q0 + np.concatenate([zero, np.cumsum(v[:-1] * durations + 0.5 * accelerations
-                                             * durations * durations, axis=0)])
-    coeffs = np.stack([p[:-1], v[:-1], 0.5 * accelerations], axis=-1)
-    return np.concatenate([zero, np.cumsum(durations, axis=0)]).T, coeffs
-
-
 def stop(position, velocity, max_acceleration):
     """Bring joints at `position` (J,) rad moving at `velocity` (J,) rad/s to rest at constant
     deceleration max_acceleration (J,) rad/s^2, each in |v|/a seconds, then hold: the brake used
@@ -509,13 +497,13 @@ def stop(position, velocity, max_acceleration):
     q0 = np.asarray(position, dtype=float)
     v0 = np.asarray(velocity, dtype=float)
     a_max = _limit(max_acceleration, len(q0), "max_acceleration")
-    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)[None]
-    deceleration = -np.sign(v0)[None] * np.where(np.isfinite(a_max), a_max, 0.0)
-    breaks, coeffs = _constant_acceleration_pieces(q0, v0, duration, deceleration)
-    q_rest = q0 + 0.5 * v0 * duration[0]
-    return Trajectory("stop", PiecewisePolynomial.from_joints(breaks, coeffs, q_rest),
-                      np.stack([q0, q_rest]), np.concatenate([np.zeros_like(duration), duration]),
-                      1.0)
+    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)
+    deceleration = -np.sign(v0) * np.where(np.isfinite(a_max), a_max, 0.0)
+    times = np.stack([np.zeros_like(duration), duration])  # one piece per joint
+    coeffs = np.stack([q0, v0, 0.5 * deceleration], axis=-1)[None]
+    q_rest = q0 + 0.5 * v0 * duration
+    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest), np.stack([q0, q_rest]),
+                      times, 1.0)
 
 
 def _knot_times(durations):
@@ -528,7 +516,7 @@ def _knot_times(durations):
 
 def _polynomial(coeffs, knot_times, q_final):
     """Segments (N-1, J, D+1) between knot times (N, J) as one PiecewisePolynomial."""
-    return PiecewisePolynomial.from_joints(knot_times.T, coeffs, q_final)
+    return PiecewisePolynomial(knot_times.T, coeffs, q_final)
 
 
 # --- limits ----------------------------------------------------------------------------------------
@@ -542,7 +530,7 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     from the limits, or the blends run at max_acceleration and on_limit is "scale").
     """
     blend_stretch = candidate.blend_stretch
-    if blend_stretch is not None and np.any(blend_stretch > 1 + _LIMIT_TOLERANCE):
+    if blend_stretch is not None and (blend_stretch > 1 + _LIMIT_TOLERANCE).any():
         if not stretch_blends:
             candidate.raise_if_infeasible()
         return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
