@@ -88,6 +88,10 @@ class Trajectory:
     def peak_acceleration(self):
         return self._peaks[1]
 
+    def position_bounds(self):
+        """(lowest, highest) (J,): bounds on each joint's position at any time, in radians."""
+        return self._polynomial.position_bounds()
+
     def sample(self, t):
         """Position, velocity and acceleration at times t (K,) seconds, each (K, J).
 

@@ -259,14 +259,21 @@ def _goal_detail(error, index, names):
 
 
 def _check_position_limits(motion, start, limits, names, sample_period):
-    """Reject a motion whose positions leave the joint limits between the knots (overshoot)."""
+    """Reject a motion whose positions leave the joint limits between the knots (overshoot) at
+    a tick of the stream. A part whose position bounds (the convex hulls of its segments) stay
+    within the limits has no such tick: only the others are sampled."""
     end = motion.end
     if not np.isfinite(end):
         return
-    t = np.arange(start, end + sample_period, sample_period)
+    t = None
     for part in motion.parts:
-        q = part.trajectory.sample(np.clip(t - part.start, 0, None))[0]
         low, high = limits.lower[part.joints], limits.upper[part.joints]
+        lowest, highest = part.trajectory.position_bounds()
+        if (lowest >= low - 1e-12).all() and (highest <= high + 1e-12).all():
+            continue
+        if t is None:
+            t = np.arange(start, end + sample_period, sample_period)
+        q = part.trajectory.sample(np.clip(t - part.start, 0, None))[0]
         bad = np.argwhere((q < low - 1e-12) | (q > high + 1e-12))
         if len(bad):
             i, k = (int(x) for x in bad[0])

@@ -271,6 +271,15 @@ def peak_bounds(coeffs, h):
                       hull[_piece_ends(d)].max(axis=0).reshape(shape), b)
 
 
+def value_bounds(coeffs, h):
+    """Bounds lower <= p(t) <= upper on [0, h] of each segment (...), from the Bernstein
+    coefficients of HULL_PIECES pieces (their convex hull holds p), without solving.
+    coeffs (..., D+1), h broadcastable to (...)."""
+    shape, d = coeffs.shape[:-1], coeffs.shape[-1] - 1
+    hull = _hull_matrix(d).T @ _unit_interval(coeffs, h)
+    return hull.min(axis=0).reshape(shape), hull.max(axis=0).reshape(shape)
+
+
 def largest_peaks(bounds, floor):
     """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
     first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
@@ -352,7 +361,7 @@ class PiecewisePolynomial:
         # (M, 3J, D+1): rows p, v, a of each joint; the powers of dt across.
         self._packed = (position.reshape(m * j, d1) @ _derivative_matrix(d1)).reshape(m, 3 * j, d1)
         hold = np.zeros((j, 3))
-        hold[:, 0] = final_positions
+        hold[:, 0] = self.final_positions = final_positions
         self._hold = hold.ravel()
 
     @cached_property
@@ -368,6 +377,13 @@ class PiecewisePolynomial:
         velocity = derivative(self.position)
         return tuple(largest_peaks(peak_bounds(c, h), 0.0)[0]
                      for c in (velocity, derivative(velocity)))
+
+    def position_bounds(self):
+        """Bounds (J,) each below the lowest and above the highest position of each joint, at
+        any time (`value_bounds` of every segment, and the final positions)."""
+        lower, upper = value_bounds(self.position, np.diff(np.atleast_2d(self.breaks), axis=1).T)
+        return (np.minimum(lower.min(axis=0), self.final_positions),
+                np.maximum(upper.max(axis=0), self.final_positions))
 
     def sample(self, t):
         """(K,) seconds -> (K, 3, J): positions, velocities and accelerations.
