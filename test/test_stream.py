@@ -1,6 +1,7 @@
 """The setpoint thread's scheduling: SCHED_FIFO when the system allows it, normal otherwise,
 and the node says which (start-up log and every `state` status)."""
 
+import gc
 import os
 import pathlib
 import signal
@@ -137,6 +138,20 @@ def test_a_step_of_the_system_clock_neither_jumps_nor_freezes_the_stream(ros, mo
         assert node._loop.sent - sent >= 25           # 50 due; this VM pauses now and then
         assert node._loop.missed - missed <= 25
         assert abs(node._now_ns() - now_ns - 0.5e9) < 0.2e9
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+def test_the_objects_of_start_up_are_out_of_the_collectors_sight(ros):
+    """A full garbage collection that walks every object of the node (~20 ms, holding the GIL)
+    would stall the stream for tens of ticks at 1 kHz: start-up's objects are frozen."""
+    from trajectory_server.node import TrajectoryServer
+    node = TrajectoryServer(namespace="/frozen")
+    try:
+        tracked = {id(o) for o in gc.get_objects()}
+        assert id(node) not in tracked and id(node.robot) not in tracked
+        assert gc.get_freeze_count() > 10_000
     finally:
         node.shutdown()
         node.destroy_node()

@@ -10,6 +10,7 @@ Units: radians, seconds; every stamp is on the node's ROS clock (the system cloc
 advanced by the monotonic clock: see stream.stream_clock).
 """
 
+import gc
 import itertools
 import math
 import sys
@@ -171,6 +172,11 @@ class TrajectoryServer(Node):
         self._goal_ids = itertools.count(1)
         self._plan_margin = MIN_PLAN_MARGIN  # seconds from now to the first tick a plan may use
         self._warm_up()
+        # What start-up made (modules, the robot model, rclpy's entities) lives as long as the
+        # node: kept out of the garbage collector's sight, a full collection takes tens of
+        # microseconds instead of ~20 ms holding the GIL, so it cannot stall the stream.
+        gc.collect()
+        gc.freeze()
         self._state_timer = self.create_timer(STATE_PERIOD, self._publish_state)
         priority = self.get_parameter("thread_priority").value
         self._now_ns = stream_clock()  # the ROS clock (system time; sim time is not supported)
