@@ -326,9 +326,9 @@ def check(path, overrides=None):
     """Check one recording; a Report. Raises RecordingError or CheckError for a file that
     cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
     or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0);
-    machine_stalls: (begin_ns, end_ns) wall-clock windows in which a MachineWatch beside the node
-    missed ticks too: the ticks the stream missed inside one (give or take a period) are the
-    machine's, reported but not counted against max_missed_ticks."""
+    machine_stalls: (begin_ns, end_ns) windows, on the clock of the stamps, in which a
+    MachineWatch beside the node missed ticks too: the ticks the stream missed inside one (give
+    or take a period) are the machine's, reported but not counted against max_missed_ticks."""
     overrides = dict(overrides or {})
     recording = read_recording(path, topics=(STATUS, PLANS), tables=(SETPOINTS,))
     setpoints = recording.tables[SETPOINTS]

@@ -3,7 +3,8 @@
 The ROS node runs one in its own thread. An rclpy timer alone drifts on these machines (see
 ROS_WHEELS.md: overruns are dropped and only ~93-96 % of 1 kHz is delivered); here tick k is due at
 epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits the rest.
-No ROS imports.
+MachineWatch runs one with nothing to do beside a node, to tell the machine's stalls from the
+node's. No ROS imports.
 """
 
 import json
@@ -119,13 +120,12 @@ class TickLoop:
             k += 1
 
 
-
 class MachineWatch:
     """A TickLoop with nothing to do, in a process of its own, beside a node at the same rate, on
     the same clock and (if allowed) the same priority: the ticks it misses are the machine's own
-    stalls (the VM paused), which no node escapes. `report()`: {'sent',
-    'missed', 'scheduling', 'stalls': [(begin_ns, end_ns), ...]}, the stalls being the windows
-    between the last tick before and the first tick after each run of missed ticks."""
+    stalls (the VM paused), which no node escapes. `report()`: {'sent', 'missed', 'scheduling',
+    'stalls': [(begin_ns, end_ns), ...]}, each stall the window from the last tick before a run
+    of missed ticks to the first tick after it."""
 
     def __init__(self, rate_hz, priority=50):
         self.rate_hz = float(rate_hz)
