@@ -52,6 +52,46 @@ except (KeyboardInterrupt, Exception):
 """
 
 
+BARE_SUBSCRIBER = """
+import statistics, sys, time, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import JointTrajectory
+rclpy.init()
+node = rclpy.create_node("bare_subscriber")
+delays = []
+def received(msg, info):
+    delays.append(time.time_ns() - info["received_timestamp"])
+    if len(delays) == int(sys.argv[1]):
+        print(round(statistics.median(delays[1:])), flush=True)  # the first: matching
+node.create_subscription(JointTrajectory, "/bare_subscriber/goals", received,
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def executor_delay(node, trials=20, pause=0.2):
+    """Median seconds from the middleware's reception of a message to the Python callback in a
+    bare rclpy node (one subscription, the default executor), messages `pause` s apart as goals
+    from rest are: the part of the latency that no node of rclpy's escapes here."""
+    process = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, str(trials + 1)],
+                               stdout=subprocess.PIPE, text=True)
+    try:
+        goals = node.create_publisher(JointTrajectory, "/bare_subscriber/goals",
+                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        while goals.get_subscription_count() == 0:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        for _ in range(trials + 1):
+            goals.publish(JointTrajectory())
+            time.sleep(pause)
+        return int(process.stdout.readline()) * 1e-9
+    finally:
+        stop(process)
+
+
 class BareLoop:
     """A MachineWatch (the node's tick loop with nothing to do, in a process of its own) running
     while a measurement runs: the ticks it misses are the machine's stalls, which no publisher
@@ -281,7 +321,8 @@ def main():
                   f"{lat.max() * 1e3:.2f} ms (target <= {1e3 / rate + 1:.1f} ms)")
             hot, cold = plan_after_idle()
             print(f"its plan alone in this process: {hot:.0f} us back to back, {cold:.0f} us "
-                  f"after 0.1 s idle\n")
+                  f"after 0.1 s idle; a bare rclpy node's executor, reception to callback: "
+                  f"{executor_delay(node) * 1e3:.2f} ms\n")
     node.destroy_node()
     rclpy.try_shutdown()
 
