@@ -383,7 +383,7 @@ class _Candidate:
         self.worst = worst  # (0 velocity or 1 acceleration, limit (J,)) -> segment, joint, peak
         self.limit_ratio = limit_ratio                # (v_max, a_max, synchronize) -> (J,)
         self.make_polynomial = make_polynomial
-        self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
+        self.blend_stretch = blend_stretch            # LSPB: (segments, J) > 1: misfit; or None
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
         self.stretched = stretched                    # polynomials: (k (J,)) -> time stretched by k
 
@@ -473,7 +473,10 @@ class _LSPB:
                 DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
                 for k in range(q.shape[1])])
         b = lspb.blends(q, h, blend, v0)
-        stretch = lspb.stretch_needed(b, h, must_contain)
+        # No negative linear time (and no midpoint to contain): the blends' share of each
+        # segment, t_d - t_lin, is within t_d, so they fit without computing how well.
+        fit = must_contain is None and (b.linear_times >= 0).all()
+        stretch = None if fit else lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
             return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
@@ -588,7 +591,7 @@ def _raise_limit(candidate, v_max, a_max):
         if peak / limit[k] > 1 + _LIMIT_TOLERANCE:
             unit = "rad/s" if quantity == "velocity" else "rad/s^2"
             where = f"segment {i} (knots {i}->{i + 1})" if quantity == "velocity" or \
-                candidate.blend_stretch is None else f"knot {i}"
+                candidate.stretched else f"knot {i}"  # LSPB accelerates in its knots' blends
             raise TrajectoryError(
                 f"max_{quantity}: {where}, joint {k}: peak |{quantity}| {peak:.6g} {unit} "
                 f"exceeds the limit {limit[k]:.6g} {unit} (on_limit='reject')",
