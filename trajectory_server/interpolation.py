@@ -155,7 +155,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     a_knots = _knot_values(accelerations, q.shape, "accelerations")
     v_start = _start_value(start_velocity, j, "start_velocity")
     a_start = _start_value(start_acceleration, j, "start_acceleration")
-    moving, accelerating = bool(v_start.any()), bool(a_start.any())
+    moving = start_velocity is not None and bool(v_start.any())
+    accelerating = start_acceleration is not None and bool(a_start.any())
     _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
     pinned = moving or accelerating
 
@@ -178,7 +179,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         durations = _time_steps(times, n)[:, None]  # the same for every joint
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
-        _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start, a_start)
+        _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start if moving else None,
+                    a_start if accelerating else None)
     stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
 
     def fits(scale):
@@ -210,7 +212,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
     else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
-    if (misfit > 0).any():
+    if misfit.any():  # >= 0
         # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
         while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
@@ -354,10 +356,10 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
         elif method == "lspb":
             cruise = d >= v_max * v_max / a_max
             h = np.where(cruise, d / v_max + v_max / a_max, 2.0 * np.sqrt(d / a_max))
-        else:
+            h = np.where(d == 0, 0.0, h)  # it cruises there if v_max^2 / a_max rounds to 0
+        else:  # d = 0 gives h = 0 (the limits are positive)
             peak_v, peak_a = _REST_TO_REST_PEAKS[method]
             h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
-    h = np.where(d == 0, 0.0, h)
     if synchronize:
         h = h.max(axis=1, keepdims=True)  # the same for every joint
     unbounded = (d > 0) & ~(h > 0)
@@ -395,8 +397,7 @@ class _Polynomial:
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
         self.via_velocities = via_velocities
         # None from rest; else they replace the first knot's values where they are not 0
-        self.v_start = v_start if v_start.any() else None
-        self.a_start = a_start if a_start.any() else None
+        self.v_start, self.a_start = v_start, a_start
 
     def __call__(self, h, scale):
         q, method = self.q, self.method
@@ -475,7 +476,7 @@ class _LSPB:
         b = lspb.blends(q, h, blend, v0)
         # No negative linear time (and no midpoint to contain): the blends' share of each
         # segment, t_d - t_lin, is within t_d, so they fit without computing how well.
-        fit = must_contain is None and (b.linear_times >= 0).all()
+        fit = must_contain is None and b.linear_times.min() >= 0  # False for NaN
         stretch = None if fit else lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
