@@ -402,11 +402,11 @@ class _Polynomial:
     def __call__(self, h, scale):
         q, method = self.q, self.method
         if method == "linear":
-            coeffs = np.stack([q[:-1], np.diff(q, axis=0) / h], axis=-1)
+            coeffs = np.stack([q[:-1], (q[1:] - q[:-1]) / h], axis=-1)
         else:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
-                a = np.zeros_like(q) if self.a_knots is None else self.a_knots / (scale * scale)
+                a = np.zeros(q.shape) if self.a_knots is None else self.a_knots / (scale * scale)
                 if self.a_start is not None:
                     a[0] = np.where(self.a_start != 0, self.a_start, a[0])
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
@@ -440,7 +440,7 @@ class _Polynomial:
 
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
-        v = np.zeros_like(q) if given is None else given / scale
+        v = np.zeros(q.shape) if given is None else given / scale
         if self.v_start is not None:
             v[0] = np.where(self.v_start != 0, self.v_start, v[0])
         if len(q) > 2:
@@ -518,7 +518,7 @@ def _knot_times(durations):
     """(N, J) times from 0 of the knots that segments of durations (N-1, J) join."""
     times = np.empty((len(durations) + 1, durations.shape[1]))
     times[0] = 0.0
-    np.cumsum(durations, axis=0, out=times[1:])
+    np.add.accumulate(durations, axis=0, out=times[1:])  # cumsum, without its wrapper
     return times
 
 

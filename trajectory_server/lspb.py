@@ -193,14 +193,14 @@ def pieces(b, q0, v0):
     np.maximum(b.blend_times, 0.0, out=d[0::2])
     np.maximum(b.linear_times, 0.0, out=d[1::2])
     breaks = np.zeros((j, 2 * n))
-    np.cumsum(d, axis=0, out=breaks[:, 1:].T)
+    np.add.accumulate(d, axis=0, out=breaks[:, 1:].T)  # cumsum, without its wrapper
     coeffs = np.zeros((2 * n - 1, j, 3))
     p, v, half_a = coeffs[..., 0], coeffs[..., 1], coeffs[..., 2]
     a = np.where(b.blend_times > 0, b.accelerations, 0.0)
     np.multiply(0.5, a, out=half_a[0::2])
     v[0] = v0
-    np.add(v0, np.cumsum(a[:-1] * d[0:-1:2], axis=0), out=v[1::2])  # after each blend
+    np.add(v0, np.add.accumulate(a[:-1] * d[0:-1:2], axis=0), out=v[1::2])  # after each blend
     v[2::2] = v[1::2]
-    np.cumsum((v * d + half_a * d * d)[:-1], axis=0, out=p[1:])
+    np.add.accumulate((v * d + half_a * d * d)[:-1], axis=0, out=p[1:])
     p += q0
     return breaks, coeffs

@@ -84,7 +84,7 @@ def heuristic_via_velocities(positions, durations):
 
     positions (N, J), durations (N-1, J). Returns the (N-2, J) velocities of the interior knots.
     """
-    slopes = np.diff(positions, axis=0) / durations
+    slopes = (positions[1:] - positions[:-1]) / durations
     before, after = slopes[:-1], slopes[1:]
     same_sign = np.sign(before) * np.sign(after) > 0
     return np.where(same_sign, 0.5 * (before + after), 0.0)
@@ -102,7 +102,7 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     Returns (N-2, J).
     """
     n = positions.shape[0] - 2
-    slopes = np.diff(positions, axis=0) / durations
+    slopes = (positions[1:] - positions[:-1]) / durations
     h_a, h_b = durations[:-1], durations[1:]
     rhs = 3.0 * (slopes[:-1] * h_b + slopes[1:] * h_a)
     rhs[0] -= h_b[0] * v_start
