@@ -362,12 +362,13 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
             h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
     if synchronize:
         h = h.max(axis=1, keepdims=True)  # the same for every joint
-    unbounded = (d > 0) & ~(h > 0)
-    if unbounded.any():
-        i, k = (int(x) for x in np.argwhere(unbounded)[0])
-        raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a finite "
-                              f"limit to time a joint that moves", reason="missing_limit",
-                              field="max_velocity", index=i, joint=k)
+    if not h.min() > 0:  # a segment without a time (0, or NaN): does a joint move in it?
+        unbounded = (d > 0) & ~(h > 0)
+        if unbounded.any():
+            i, k = (int(x) for x in np.argwhere(unbounded)[0])
+            raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a "
+                                  f"finite limit to time a joint that moves",
+                                  reason="missing_limit", field="max_velocity", index=i, joint=k)
     return np.maximum(h, MIN_SEGMENT_DURATION)
 
 
