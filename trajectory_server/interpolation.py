@@ -180,7 +180,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
         _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start if moving else None,
-                    a_start if accelerating else None)
+                    a_start if accelerating else None, rest_to_rest_ties=times is None)
     stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
 
     def fits(scale):
@@ -394,14 +394,18 @@ class _Candidate:
 class _Polynomial:
     """linear, cubic, spline and quintic: one polynomial per segment."""
 
-    def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start):
+    def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start,
+                 rest_to_rest_ties):
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
         self.via_velocities = via_velocities
         # None from rest; else they replace the first knot's values where they are not 0
         self.v_start, self.a_start = v_start, a_start
+        # Times from the limits: the rest-to-rest segments that set them reach their limits
+        # exactly, a tie that `largest_peaks` would solve segment by segment.
+        self.rest_to_rest_ties = rest_to_rest_ties
 
     def __call__(self, h, scale):
-        q, method = self.q, self.method
+        q, method, known = self.q, self.method, None
         if method == "linear":
             coeffs = np.stack([q[:-1], (q[1:] - q[:-1]) / h], axis=-1)
         else:
@@ -411,11 +415,13 @@ class _Polynomial:
                 if self.a_start is not None:
                     a[0] = np.where(self.a_start != 0, self.a_start, a[0])
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
+                if self.rest_to_rest_ties:
+                    known = _rest_to_rest_peaks(q, v, a, h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
-        return self._candidate(coeffs, h, _knot_times(h))
+        return self._candidate(coeffs, h, _knot_times(h), known)
 
-    def _candidate(self, coeffs, h, knot_times):
+    def _candidate(self, coeffs, h, knot_times, known=None):
         def derivatives():
             velocity = derivative(coeffs)
             return velocity, derivative(velocity)
@@ -436,7 +442,7 @@ class _Polynomial:
             return self._candidate(stretch_time(coeffs, k), h * k, knot_times * k)
 
         return _Candidate(self.q, knot_times, worst,
-                          lambda *limits: _peak_ratio(*derivatives(), h, *limits),
+                          lambda *limits: _peak_ratio(*derivatives(), h, *limits, known),
                           lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
 
     def _knot_velocities(self, h, scale):
@@ -548,17 +554,32 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     return candidate.limit_ratio(v_max, a_max, synchronize)
 
 
-def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
+def _rest_to_rest_peaks(q, v, a, h):
+    """The quintic segments (N-1, J) that go from rest to rest (v = a = 0 at both knots), and
+    their exact peaks there: |v| = 15/8 |dq|/h and |a| = 10/sqrt(3) |dq|/h^2."""
+    still = (v == 0) & (a == 0)
+    d = np.abs(q[1:] - q[:-1])
+    peak_v, peak_a = _REST_TO_REST_PEAKS["quintic"]
+    return still[:-1] & still[1:], peak_v * d / h, peak_a * d / (h * h)
+
+
+def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize, known=None):
     """max(|v| / v_max, sqrt(|a| / a_max)) over the segments (N-1, J) of each joint, or of all
     joints if synchronize, (J,): exact where it exceeds 1 + _LIMIT_TOLERANCE; where it does not,
     an upper bound that does not either (the limits hold, by how much does not matter).
 
     From `peak_bounds`; where the upper bound exceeds 1 + _LIMIT_TOLERANCE, `largest_peaks`
     solves the few segments that can reach the largest ratio the lower bounds (then the solved
-    peaks) already give, of velocity and acceleration together.
+    peaks) already give, of velocity and acceleration together. known: segments (N-1, J) whose
+    exact peaks are known, and their peaks of |v| and |a| (`_rest_to_rest_peaks`), or None.
     """
     limits = ((v_max, 1.0), (a_max, 2.0))  # ratio**power = peak/limit
     bounds = [peak_bounds(coeffs, h) for coeffs in (velocity, acceleration)]
+    if known is not None:  # bounds that are the peak: nothing to solve there
+        where, *peaks = known
+        for quantity_bounds, peak in zip(bounds, peaks):
+            np.copyto(quantity_bounds.upper, peak, where=where)
+            np.copyto(quantity_bounds.lower, peak, where=where)
 
     def ratio(v_peak, a_peak):
         each = np.maximum(v_peak / v_max, np.sqrt(a_peak / a_max))
