@@ -214,7 +214,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
     if misfit.any():  # >= 0
         # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
-        while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
+        while ((misfit > 0) & (scale - misfit > 1e-10 * scale)).any():
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
             _, _, ok = fits(mid)
             scale, misfit = np.where(ok, mid, scale), np.where(ok, misfit, mid)

@@ -114,7 +114,7 @@ def spline_via_velocities(positions, durations, v_start, v_end):
         below, above = (h[2:n + 1], h[:n - 1]) if n > 1 else (h[:1], h[:1])
         return dgtsv(below, 2.0 * (h[:n] + h[1:n + 1]), above, b)[3]
 
-    if np.all(durations == durations[:, :1]):
+    if (durations == durations[:, :1]).all():
         return solve(durations[:, 0], rhs)
     return np.stack([solve(durations[:, j], rhs[:, j]) for j in range(positions.shape[1])], axis=1)
 
