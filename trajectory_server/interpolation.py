@@ -155,7 +155,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     a_knots = _knot_values(accelerations, q.shape, "accelerations")
     v_start = _start_value(start_velocity, j, "start_velocity")
     a_start = _start_value(start_acceleration, j, "start_acceleration")
-    moving, accelerating = bool(v_start.any()), bool(a_start.any())
+    moving = start_velocity is not None and bool(v_start.any())
+    accelerating = start_acceleration is not None and bool(a_start.any())
     _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
     pinned = moving or accelerating
 
@@ -178,7 +179,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         durations = _time_steps(times, n)[:, None]  # the same for every joint
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
-        _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start, a_start)
+        _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start if moving else None,
+                    a_start if accelerating else None, rest_to_rest_ties=times is None)
     stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
 
     def fits(scale):
@@ -210,9 +212,9 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
     else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
-    if (misfit > 0).any():
+    if misfit.any():  # >= 0
         # Peaks that do not shrink exactly as 1/k: bisect down to the smallest stretch that fits.
-        while np.any((misfit > 0) & (scale - misfit > 1e-10 * scale)):
+        while ((misfit > 0) & (scale - misfit > 1e-10 * scale)).any():
             mid = np.where(misfit > 0, 0.5 * (misfit + scale), scale)
             _, _, ok = fits(mid)
             scale, misfit = np.where(ok, mid, scale), np.where(ok, misfit, mid)
@@ -354,18 +356,21 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
         elif method == "lspb":
             cruise = d >= v_max * v_max / a_max
             h = np.where(cruise, d / v_max + v_max / a_max, 2.0 * np.sqrt(d / a_max))
-        else:
+            h = np.where(d == 0, 0.0, h)  # it cruises there if v_max^2 / a_max rounds to 0
+        else:  # d = 0 gives h = 0 (the limits are positive)
             peak_v, peak_a = _REST_TO_REST_PEAKS[method]
             h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
-    h = np.where(d == 0, 0.0, h)
     if synchronize:
-        h = h.max(axis=1, keepdims=True)  # the same for every joint
-    unbounded = (d > 0) & ~(h > 0)
-    if unbounded.any():
-        i, k = (int(x) for x in np.argwhere(unbounded)[0])
-        raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a finite "
-                              f"limit to time a joint that moves", reason="missing_limit",
-                              field="max_velocity", index=i, joint=k)
+        # The same for every joint: the largest of each row, over a transposed copy, as numpy
+        # reduces long contiguous rows much faster than (N-1, J)'s short ones (~2 us, not ~5).
+        h = h.T.copy().max(axis=0)[:, None]
+    if not h.min() > 0:  # a segment without a time (0, or NaN): does a joint move in it?
+        unbounded = (d > 0) & ~(h > 0)
+        if unbounded.any():
+            i, k = (int(x) for x in np.argwhere(unbounded)[0])
+            raise TrajectoryError(f"max_velocity: segment {i}, joint {k}: times=None needs a "
+                                  f"finite limit to time a joint that moves",
+                                  reason="missing_limit", field="max_velocity", index=i, joint=k)
     return np.maximum(h, MIN_SEGMENT_DURATION)
 
 
@@ -383,7 +388,7 @@ class _Candidate:
         self.worst = worst  # (0 velocity or 1 acceleration, limit (J,)) -> segment, joint, peak
         self.limit_ratio = limit_ratio                # (v_max, a_max, synchronize) -> (J,)
         self.make_polynomial = make_polynomial
-        self.blend_stretch = blend_stretch            # LSPB: (segments, J), > 1 where blends misfit
+        self.blend_stretch = blend_stretch            # LSPB: (segments, J) > 1: misfit; or None
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
         self.stretched = stretched                    # polynomials: (k (J,)) -> time stretched by k
 
@@ -391,29 +396,34 @@ class _Candidate:
 class _Polynomial:
     """linear, cubic, spline and quintic: one polynomial per segment."""
 
-    def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start):
+    def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start,
+                 rest_to_rest_ties):
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
         self.via_velocities = via_velocities
         # None from rest; else they replace the first knot's values where they are not 0
-        self.v_start = v_start if v_start.any() else None
-        self.a_start = a_start if a_start.any() else None
+        self.v_start, self.a_start = v_start, a_start
+        # Times from the limits: the rest-to-rest segments that set them reach their limits
+        # exactly, a tie that `largest_peaks` would solve segment by segment.
+        self.rest_to_rest_ties = rest_to_rest_ties
 
     def __call__(self, h, scale):
-        q, method = self.q, self.method
+        q, method, known = self.q, self.method, None
         if method == "linear":
-            coeffs = np.stack([q[:-1], np.diff(q, axis=0) / h], axis=-1)
+            coeffs = np.stack([q[:-1], (q[1:] - q[:-1]) / h], axis=-1)
         else:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
-                a = np.zeros_like(q) if self.a_knots is None else self.a_knots / (scale * scale)
+                a = np.zeros(q.shape) if self.a_knots is None else self.a_knots / (scale * scale)
                 if self.a_start is not None:
                     a[0] = np.where(self.a_start != 0, self.a_start, a[0])
                 coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
+                if self.rest_to_rest_ties:
+                    known = _rest_to_rest_peaks(q, v, a, h)
             else:
                 coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
-        return self._candidate(coeffs, h, _knot_times(h))
+        return self._candidate(coeffs, h, _knot_times(h), known)
 
-    def _candidate(self, coeffs, h, knot_times):
+    def _candidate(self, coeffs, h, knot_times, known=None):
         def derivatives():
             velocity = derivative(coeffs)
             return velocity, derivative(velocity)
@@ -434,12 +444,12 @@ class _Polynomial:
             return self._candidate(stretch_time(coeffs, k), h * k, knot_times * k)
 
         return _Candidate(self.q, knot_times, worst,
-                          lambda *limits: _peak_ratio(*derivatives(), h, *limits),
+                          lambda *limits: _peak_ratio(*derivatives(), h, *limits, known),
                           lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
 
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
-        v = np.zeros_like(q) if given is None else given / scale
+        v = np.zeros(q.shape) if given is None else given / scale
         if self.v_start is not None:
             v[0] = np.where(self.v_start != 0, self.v_start, v[0])
         if len(q) > 2:
@@ -473,7 +483,10 @@ class _LSPB:
                 DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
                 for k in range(q.shape[1])])
         b = lspb.blends(q, h, blend, v0)
-        stretch = lspb.stretch_needed(b, h, must_contain)
+        # No negative linear time (and no midpoint to contain): the blends' share of each
+        # segment, t_d - t_lin, is within t_d, so they fit without computing how well.
+        fit = must_contain is None and b.linear_times.min() >= 0  # False for NaN
+        stretch = None if fit else lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
             return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
@@ -514,7 +527,7 @@ def _knot_times(durations):
     """(N, J) times from 0 of the knots that segments of durations (N-1, J) join."""
     times = np.empty((len(durations) + 1, durations.shape[1]))
     times[0] = 0.0
-    np.cumsum(durations, axis=0, out=times[1:])
+    np.add.accumulate(durations, axis=0, out=times[1:])  # cumsum, without its wrapper
     return times
 
 
@@ -543,17 +556,32 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     return candidate.limit_ratio(v_max, a_max, synchronize)
 
 
-def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize):
+def _rest_to_rest_peaks(q, v, a, h):
+    """The quintic segments (N-1, J) that go from rest to rest (v = a = 0 at both knots), and
+    their exact peaks there: |v| = 15/8 |dq|/h and |a| = 10/sqrt(3) |dq|/h^2."""
+    still = (v == 0) & (a == 0)
+    d = np.abs(q[1:] - q[:-1])
+    peak_v, peak_a = _REST_TO_REST_PEAKS["quintic"]
+    return still[:-1] & still[1:], peak_v * d / h, peak_a * d / (h * h)
+
+
+def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize, known=None):
     """max(|v| / v_max, sqrt(|a| / a_max)) over the segments (N-1, J) of each joint, or of all
     joints if synchronize, (J,): exact where it exceeds 1 + _LIMIT_TOLERANCE; where it does not,
     an upper bound that does not either (the limits hold, by how much does not matter).
 
     From `peak_bounds`; where the upper bound exceeds 1 + _LIMIT_TOLERANCE, `largest_peaks`
     solves the few segments that can reach the largest ratio the lower bounds (then the solved
-    peaks) already give, of velocity and acceleration together.
+    peaks) already give, of velocity and acceleration together. known: segments (N-1, J) whose
+    exact peaks are known, and their peaks of |v| and |a| (`_rest_to_rest_peaks`), or None.
     """
     limits = ((v_max, 1.0), (a_max, 2.0))  # ratio**power = peak/limit
     bounds = [peak_bounds(coeffs, h) for coeffs in (velocity, acceleration)]
+    if known is not None:  # bounds that are the peak: nothing to solve there
+        where, *peaks = known
+        for quantity_bounds, peak in zip(bounds, peaks):
+            np.copyto(quantity_bounds.upper, peak, where=where)
+            np.copyto(quantity_bounds.lower, peak, where=where)
 
     def ratio(v_peak, a_peak):
         each = np.maximum(v_peak / v_max, np.sqrt(a_peak / a_max))
@@ -588,7 +616,7 @@ def _raise_limit(candidate, v_max, a_max):
         if peak / limit[k] > 1 + _LIMIT_TOLERANCE:
             unit = "rad/s" if quantity == "velocity" else "rad/s^2"
             where = f"segment {i} (knots {i}->{i + 1})" if quantity == "velocity" or \
-                candidate.blend_stretch is None else f"knot {i}"
+                candidate.stretched else f"knot {i}"  # LSPB accelerates in its knots' blends
             raise TrajectoryError(
                 f"max_{quantity}: {where}, joint {k}: peak |{quantity}| {peak:.6g} {unit} "
                 f"exceeds the limit {limit[k]:.6g} {unit} (on_limit='reject')",
