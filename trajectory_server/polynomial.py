@@ -287,23 +287,26 @@ def largest_peaks(bounds, floor):
     bounds = peak_bounds(coeffs (M, J, D+1), h). Only a segment whose upper bound reaches both
     floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
     far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
-    (`_peak_on_unit_interval`) in order of their upper bound, largest first.
+    (`_peak_on_unit_interval`) in order of their upper bound, largest first, and update their
+    joint's largest and first segment in place of an (M, J) copy of the lower bounds.
     """
     upper, lower, unit = bounds
-    peaks = lower.copy()
-    best = np.fmax(lower.max(axis=0), floor) * (1.0 - 1e-12)
-    segment, joint = np.nonzero((upper >= best) & (upper > lower))
-    if len(segment):
-        order = np.argsort(-upper[segment, joint], kind="stable")
-        segment, joint = segment[order], joint[order]
-        rows = unit[:, segment * upper.shape[1] + joint].T.tolist()
-        best = best.tolist()
-        for s, k, u, row in zip(segment.tolist(), joint.tolist(),
-                                upper[segment, joint].tolist(), rows):
+    largest, first = lower.max(axis=0), lower.argmax(axis=0)
+    best = np.fmax(largest, floor) * (1.0 - 1e-12)
+    index = np.flatnonzero((upper >= best) & (upper > lower))  # segment * J + joint
+    if len(index):
+        index = index[np.argsort(-upper.ravel()[index], kind="stable")]
+        largest, first, best = largest.tolist(), first.tolist(), best.tolist()
+        for i, u, low in zip(index.tolist(), upper.ravel()[index].tolist(),
+                             lower.ravel()[index].tolist()):
+            s, k = divmod(i, upper.shape[1])
             if u >= best[k]:  # NaN floors (0 peaks over infinite limits) solve nothing
-                peaks[s, k] = exact = max(peaks[s, k], _peak_on_unit_interval(row))
+                exact = max(low, _peak_on_unit_interval(unit[:, i].tolist()))
+                if exact > largest[k] or (exact == largest[k] and s < first[k]):
+                    largest[k], first[k] = exact, s
                 best[k] = max(best[k], exact * (1.0 - 1e-12))
-    return peaks.max(axis=0), peaks.argmax(axis=0)
+        largest, first = np.array(largest), np.array(first)
+    return largest, first
 
 
 @lru_cache(maxsize=None)
