@@ -200,7 +200,9 @@ def _real_roots(c):
 def _unit_interval(coeffs, h):
     """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
-    h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
+    full = np.empty(shape)
+    full[...] = h  # broadcast, by a copy (np.broadcast_to's Python wrapper costs more)
+    h = full.reshape(-1)
     b = np.empty((d1, len(h)))  # h^k, by repeated products, then times c_k
     b[0] = 1.0
     for k in range(1, d1):
