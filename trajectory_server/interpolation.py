@@ -413,10 +413,14 @@ class _Polynomial:
         else:
             v = self._knot_velocities(h, scale)
             if method == "quintic":
-                a = np.zeros(q.shape) if self.a_knots is None else self.a_knots / (scale * scale)
-                if self.a_start is not None:
-                    a[0] = np.where(self.a_start != 0, self.a_start, a[0])
-                coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], a[:-1], a[1:], h)
+                a = None  # all 0
+                if self.a_knots is not None or self.a_start is not None:
+                    a = np.zeros(q.shape) if self.a_knots is None else \
+                        self.a_knots / (scale * scale)
+                    if self.a_start is not None:
+                        a[0] = np.where(self.a_start != 0, self.a_start, a[0])
+                ends = (None, None) if a is None else (a[:-1], a[1:])
+                coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], *ends, h)
                 if self.rest_to_rest_ties:
                     known = _rest_to_rest_peaks(q, v, a, h)
             else:
@@ -557,9 +561,9 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
 
 
 def _rest_to_rest_peaks(q, v, a, h):
-    """The quintic segments (N-1, J) that go from rest to rest (v = a = 0 at both knots), and
-    their exact peaks there: |v| = 15/8 |dq|/h and |a| = 10/sqrt(3) |dq|/h^2."""
-    still = (v == 0) & (a == 0)
+    """The quintic segments (N-1, J) that go from rest to rest (v = a = 0 at both knots; a None:
+    all 0), and their exact peaks there: |v| = 15/8 |dq|/h and |a| = 10/sqrt(3) |dq|/h^2."""
+    still = v == 0 if a is None else (v == 0) & (a == 0)
     d = np.abs(q[1:] - q[:-1])
     peak_v, peak_a = _REST_TO_REST_PEAKS["quintic"]
     return still[:-1] & still[1:], peak_v * d / h, peak_a * d / (h * h)

@@ -38,19 +38,28 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     a3 = (20 q1 - 20 q0 - (8 v1 + 12 v0) h - (3 acc0 - acc1) h^2) / (2 h^3),
     a4 = (30 q0 - 30 q1 + (14 v1 + 16 v0) h + (3 acc0 - 2 acc1) h^2) / (2 h^4),
     a5 = (12 q1 - 12 q0 - (6 v1 + 6 v0) h - (acc0 - acc1) h^2) / (2 h^5).
-    Returns an array (..., 6).
+    acc0 = acc1 = None: both 0, and the terms in them are skipped. Returns an array (..., 6).
     """
     dq = q1 - q0
     h2 = h * h
     h3 = h2 * h
-    out = _coefficient_array(6, dq, h, v0, v1, acc0, acc1)
+    accelerations = () if acc0 is None else (acc0, acc1)
+    out = _coefficient_array(6, dq, h, v0, v1, *accelerations)
     out[..., 0] = q0
     out[..., 1] = v0
-    out[..., 2] = acc0 / 2.0
-    out[..., 3] = (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3)
-    out[..., 4] = (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (
-        2.0 * h3 * h)
-    out[..., 5] = (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2)
+    a3 = 20.0 * dq - (8.0 * v1 + 12.0 * v0) * h
+    a4 = -30.0 * dq + (14.0 * v1 + 16.0 * v0) * h
+    a5 = 12.0 * dq - (6.0 * v1 + 6.0 * v0) * h
+    if accelerations:
+        out[..., 2] = acc0 / 2.0
+        a3 = a3 - (3.0 * acc0 - acc1) * h2
+        a4 = a4 + (3.0 * acc0 - 2.0 * acc1) * h2
+        a5 = a5 - (acc0 - acc1) * h2
+    else:
+        out[..., 2] = 0.0
+    out[..., 3] = a3 / (2.0 * h3)
+    out[..., 4] = a4 / (2.0 * h3 * h)
+    out[..., 5] = a5 / (2.0 * h3 * h2)
     return out
 
 
