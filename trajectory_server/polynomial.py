@@ -38,19 +38,28 @@ def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
     a3 = (20 q1 - 20 q0 - (8 v1 + 12 v0) h - (3 acc0 - acc1) h^2) / (2 h^3),
     a4 = (30 q0 - 30 q1 + (14 v1 + 16 v0) h + (3 acc0 - 2 acc1) h^2) / (2 h^4),
     a5 = (12 q1 - 12 q0 - (6 v1 + 6 v0) h - (acc0 - acc1) h^2) / (2 h^5).
-    Returns an array (..., 6).
+    acc0 = acc1 = None: both 0, and the terms in them are skipped. Returns an array (..., 6).
     """
     dq = q1 - q0
     h2 = h * h
     h3 = h2 * h
-    out = _coefficient_array(6, dq, h, v0, v1, acc0, acc1)
+    accelerations = () if acc0 is None else (acc0, acc1)
+    out = _coefficient_array(6, dq, h, v0, v1, *accelerations)
     out[..., 0] = q0
     out[..., 1] = v0
-    out[..., 2] = acc0 / 2.0
-    out[..., 3] = (20.0 * dq - (8.0 * v1 + 12.0 * v0) * h - (3.0 * acc0 - acc1) * h2) / (2.0 * h3)
-    out[..., 4] = (-30.0 * dq + (14.0 * v1 + 16.0 * v0) * h + (3.0 * acc0 - 2.0 * acc1) * h2) / (
-        2.0 * h3 * h)
-    out[..., 5] = (12.0 * dq - (6.0 * v1 + 6.0 * v0) * h - (acc0 - acc1) * h2) / (2.0 * h3 * h2)
+    a3 = 20.0 * dq - (8.0 * v1 + 12.0 * v0) * h
+    a4 = -30.0 * dq + (14.0 * v1 + 16.0 * v0) * h
+    a5 = 12.0 * dq - (6.0 * v1 + 6.0 * v0) * h
+    if accelerations:
+        out[..., 2] = acc0 / 2.0
+        a3 = a3 - (3.0 * acc0 - acc1) * h2
+        a4 = a4 + (3.0 * acc0 - 2.0 * acc1) * h2
+        a5 = a5 - (acc0 - acc1) * h2
+    else:
+        out[..., 2] = 0.0
+    out[..., 3] = a3 / (2.0 * h3)
+    out[..., 4] = a4 / (2.0 * h3 * h)
+    out[..., 5] = a5 / (2.0 * h3 * h2)
     return out
 
 
@@ -200,7 +209,9 @@ def _real_roots(c):
 def _unit_interval(coeffs, h):
     """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
-    h = (h if np.shape(h) == shape else np.broadcast_to(h, shape)).reshape(-1)
+    full = np.empty(shape)
+    full[...] = h  # broadcast, by a copy (np.broadcast_to's Python wrapper costs more)
+    h = full.reshape(-1)
     b = np.empty((d1, len(h)))  # h^k, by repeated products, then times c_k
     b[0] = 1.0
     for k in range(1, d1):
@@ -287,23 +298,26 @@ def largest_peaks(bounds, floor):
     bounds = peak_bounds(coeffs (M, J, D+1), h). Only a segment whose upper bound reaches both
     floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
     far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
-    (`_peak_on_unit_interval`) in order of their upper bound, largest first.
+    (`_peak_on_unit_interval`) in order of their upper bound, largest first, and update their
+    joint's largest and first segment in place of an (M, J) copy of the lower bounds.
     """
     upper, lower, unit = bounds
-    peaks = lower.copy()
-    best = np.fmax(lower.max(axis=0), floor) * (1.0 - 1e-12)
-    segment, joint = np.nonzero((upper >= best) & (upper > lower))
-    if len(segment):
-        order = np.argsort(-upper[segment, joint], kind="stable")
-        segment, joint = segment[order], joint[order]
-        rows = unit[:, segment * upper.shape[1] + joint].T.tolist()
-        best = best.tolist()
-        for s, k, u, row in zip(segment.tolist(), joint.tolist(),
-                                upper[segment, joint].tolist(), rows):
+    largest, first = lower.max(axis=0), lower.argmax(axis=0)
+    best = np.fmax(largest, floor) * (1.0 - 1e-12)
+    index = np.flatnonzero((upper >= best) & (upper > lower))  # segment * J + joint
+    if len(index):
+        index = index[np.argsort(-upper.ravel()[index], kind="stable")]
+        largest, first, best = largest.tolist(), first.tolist(), best.tolist()
+        for i, u, low in zip(index.tolist(), upper.ravel()[index].tolist(),
+                             lower.ravel()[index].tolist()):
+            s, k = divmod(i, upper.shape[1])
             if u >= best[k]:  # NaN floors (0 peaks over infinite limits) solve nothing
-                peaks[s, k] = exact = max(peaks[s, k], _peak_on_unit_interval(row))
+                exact = max(low, _peak_on_unit_interval(unit[:, i].tolist()))
+                if exact > largest[k] or (exact == largest[k] and s < first[k]):
+                    largest[k], first[k] = exact, s
                 best[k] = max(best[k], exact * (1.0 - 1e-12))
-    return peaks.max(axis=0), peaks.argmax(axis=0)
+        largest, first = np.array(largest), np.array(first)
+    return largest, first
 
 
 @lru_cache(maxsize=None)
