@@ -258,6 +258,10 @@ def _goal_detail(error, index, names):
     return text
 
 
+POSITION_ROUNDING = 1e-12
+"""rad: how far past a joint limit a sampled position may be by rounding alone."""
+
+
 def _check_position_limits(motion, start, limits, names, sample_period):
     """Reject a motion whose positions leave the joint limits between the knots (overshoot) at
     a tick of the stream. A part whose position bounds (the convex hulls of its segments) stay
@@ -269,12 +273,13 @@ def _check_position_limits(motion, start, limits, names, sample_period):
     for part in motion.parts:
         low, high = limits.lower[part.joints], limits.upper[part.joints]
         lowest, highest = part.trajectory.position_bounds()
-        if (lowest >= low - 1e-12).all() and (highest <= high + 1e-12).all():
+        if ((lowest >= low - POSITION_ROUNDING).all()
+                and (highest <= high + POSITION_ROUNDING).all()):
             continue
         if t is None:
             t = np.arange(start, end + sample_period, sample_period)
         q = part.trajectory.sample(np.clip(t - part.start, 0, None))[0]
-        bad = np.argwhere((q < low - 1e-12) | (q > high + 1e-12))
+        bad = np.argwhere((q < low - POSITION_ROUNDING) | (q > high + POSITION_ROUNDING))
         if len(bad):
             i, k = (int(x) for x in bad[0])
             raise GoalRejected("position_limit", f"the trajectory leaves the limits of joint "
