@@ -139,7 +139,9 @@ def test_cancel_brakes_within_the_acceleration_limit(harness):
     h = harness
     settle(h)
     assert not h.cancel().success  # nothing running
-    tag = h.client.publish(h.goal([J1], [[1.5]]))
+    q0, _ = h.last_state()
+    target = -1.5 if q0[0] > 0 else 1.5  # >= 1.5 rad away: over 1.2 s long, from the limits
+    tag = h.client.publish(h.goal([J1], [[target]]))
     assert h.accepted(tag)["event"] == "accepted"
     h.spin(0.6)
     reply = h.cancel()
@@ -150,7 +152,7 @@ def test_cancel_brakes_within_the_acceleration_limit(harness):
     v_max, a_max = limits(h)
     t, q, qd = h.arrays(origin_ns=h.setpoints[0][0])
     assert_no_jump(t, q, qd, v_max, a_max)
-    assert q[-1, 0] < 1.5 - 1e-3  # it stopped short of the goal
+    assert abs(q[-1, 0] - target) > 1e-3  # it stopped short of the goal
     assert np.all(q[-10:, 0] == q[-1, 0])  # and holds
 
 
