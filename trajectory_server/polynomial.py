@@ -379,6 +379,11 @@ class PiecewisePolynomial:
         self._hold = hold.ravel()
 
     @cached_property
+    def _durations(self):
+        """Seconds each segment lasts, (M, 1) when the joints share breaks, else (M, J)."""
+        return np.diff(np.atleast_2d(self.breaks), axis=1).T
+
+    @cached_property
     def _group_time_breaks(self):
         """The breaks of every group in one sorted array, for one search: g + 1j t of break t
         of group g, as complex numbers sort by real part, then imaginary part."""
@@ -387,7 +392,7 @@ class PiecewisePolynomial:
 
     def peaks(self):
         """The exact largest |velocity| and |acceleration| of each joint, (J,) each."""
-        h = np.diff(np.atleast_2d(self.breaks), axis=1).T
+        h = self._durations
         velocity = derivative(self.position)
         return tuple(largest_peaks(peak_bounds(c, h), 0.0)[0]
                      for c in (velocity, derivative(velocity)))
@@ -395,7 +400,7 @@ class PiecewisePolynomial:
     def position_bounds(self):
         """Bounds (J,) each below the lowest and above the highest position of each joint, at
         any time (`value_bounds` of every segment, and the final positions)."""
-        lower, upper = value_bounds(self.position, np.diff(np.atleast_2d(self.breaks), axis=1).T)
+        lower, upper = value_bounds(self.position, self._durations)
         return (np.minimum(lower.min(axis=0), self.final_positions),
                 np.maximum(upper.max(axis=0), self.final_positions))
 
