@@ -235,7 +235,7 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
     solving every segment, including segments whose peaks lie just over and just under each
     other's, at the ends or inside; where the limits hold it may give a bound that holds too."""
     from trajectory_server.interpolation import _LIMIT_TOLERANCE, _peak_ratio
-    from trajectory_server.polynomial import derivative, peak_abs
+    from trajectory_server.polynomial import derivative, peak_abs, peak_bounds
     rng = np.random.default_rng(seed)
     velocity = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
     h = rng.uniform(0.1, 3.0, size=(30, 4))
@@ -254,7 +254,8 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
         a_max = peak_a.max() * rng.uniform(0.3, 1.3, 4) * loose ** 2
         brute = np.maximum(peak_v / v_max, np.sqrt(peak_a / a_max)).max(axis=0)
         expected = np.full(4, brute.max()) if synchronize else brute
-        ratio = _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize)
+        bounds = (peak_bounds(velocity, h), peak_bounds(acceleration, h))
+        ratio = _peak_ratio(bounds, v_max, a_max, synchronize)
         over = expected > 1 + _LIMIT_TOLERANCE
         np.testing.assert_allclose(ratio[over], expected[over], rtol=1e-14)
         assert np.all(ratio[~over] <= 1 + _LIMIT_TOLERANCE)

@@ -87,7 +87,7 @@ from .errors import TrajectoryError
 from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan
 from .lspb import PSEUDO_VIA_FRACTION, blends
 from .motion import GoalRejected, Limits
-from .polynomial import PiecewisePolynomial, cubic_coefficients
+from .polynomial import PiecewisePolynomial, hermite_segments, time_coefficients
 
 __all__ = ["CartesianSettings", "CartesianTrajectory", "plan_cartesian_goal", "tip_pose",
            "DAMPING", "MAX_IK_ITERATIONS"]
@@ -163,8 +163,8 @@ class CartesianTrajectory:
         self.knot_times = np.repeat(times[knot_index, None], joints, axis=1)
         self.knot_positions = positions[knot_index]
         h = np.diff(times)[:, None]
-        coefficients = cubic_coefficients(positions[:-1], positions[1:], velocities[:-1],
-                                          velocities[1:], h)
+        unit = hermite_segments(3, positions, velocities, h)
+        coefficients = time_coefficients(unit, h, velocities[:-1])
         self._polynomial = PiecewisePolynomial(times, coefficients, positions[-1])
 
     def sample(self, t):

@@ -36,9 +36,9 @@ import numpy as np
 
 from . import lspb
 from .errors import TrajectoryError
-from .polynomial import (PiecewisePolynomial, cubic_coefficients, derivative,
-                         heuristic_via_velocities, largest_peaks, peak_bounds,
-                         quintic_coefficients, spline_via_velocities, stretch_time)
+from .polynomial import (PiecewisePolynomial, derivative_bounds, hermite_segments,
+                         heuristic_via_velocities, largest_peaks, spline_via_velocities,
+                         time_coefficients)
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
@@ -340,26 +340,27 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
 def _durations_from_limits(method, q, v_max, a_max, synchronize):
     """Per-segment rest-to-rest minimum durations (N-1, J) of each joint, or (N-1, 1) of the
     slowest."""
-    if np.isinf(v_max).all():
+    if v_max.min() == np.inf:
         raise TrajectoryError("max_velocity: times=None needs velocity limits to take the time "
                               "from", reason="missing_limit", field="max_velocity")
-    if method != "linear" and np.isinf(a_max).all():
+    if method != "linear" and a_max.min() == np.inf:
         field = "max_acceleration (or blend_acceleration)" if method == "lspb" else \
             "max_acceleration"
         raise TrajectoryError(f"{field}: times=None with method {method!r} needs acceleration "
                               f"limits to take the time from", reason="missing_limit",
                               field="max_acceleration")
     d = np.abs(q[1:] - q[:-1])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if method == "linear":
-            h = d / v_max
-        elif method == "lspb":
-            cruise = d >= v_max * v_max / a_max
-            h = np.where(cruise, d / v_max + v_max / a_max, 2.0 * np.sqrt(d / a_max))
-            h = np.where(d == 0, 0.0, h)  # it cruises there if v_max^2 / a_max rounds to 0
-        else:  # d = 0 gives h = 0 (the limits are positive)
-            peak_v, peak_a = _REST_TO_REST_PEAKS[method]
-            h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
+    if method == "linear":
+        h = d / v_max
+    elif method == "lspb":
+        with np.errstate(invalid="ignore"):  # inf / inf for a joint with neither limit
+            coast = v_max / a_max  # the time to reach v_max
+        cruise = d >= v_max * coast
+        h = np.where(cruise, d / v_max + coast, 2.0 * np.sqrt(d / a_max))
+        h = np.where(d == 0, 0.0, h)  # it cruises there if v_max^2 / a_max rounds to 0
+    else:  # d = 0 gives h = 0 (the limits are positive)
+        peak_v, peak_a = _REST_TO_REST_PEAKS[method]
+        h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))
     if synchronize:
         # The same for every joint: the largest of each row, over a transposed copy, as numpy
         # reduces long contiguous rows much faster than (N-1, J)'s short ones (~2 us, not ~5).
@@ -408,48 +409,48 @@ class _Polynomial:
 
     def __call__(self, h, scale):
         q, method, known = self.q, self.method, None
+        v = a = None
         if method == "linear":
-            coeffs = np.stack([q[:-1], (q[1:] - q[:-1]) / h], axis=-1)
+            unit = np.stack([q[:-1], q[1:] - q[:-1]])
         else:
             v = self._knot_velocities(h, scale)
-            if method == "quintic":
-                a = None  # all 0
+            if method == "quintic":  # a None: all 0
                 if self.a_knots is not None or self.a_start is not None:
                     a = np.zeros(q.shape) if self.a_knots is None else \
                         self.a_knots / (scale * scale)
                     if self.a_start is not None:
                         a[0] = np.where(self.a_start != 0, self.a_start, a[0])
-                ends = (None, None) if a is None else (a[:-1], a[1:])
-                coeffs = quintic_coefficients(q[:-1], q[1:], v[:-1], v[1:], *ends, h)
                 if self.rest_to_rest_ties:
                     known = _rest_to_rest_peaks(q, v, a, h)
-            else:
-                coeffs = cubic_coefficients(q[:-1], q[1:], v[:-1], v[1:], h)
-        return self._candidate(coeffs, h, _knot_times(h), known)
+            unit = hermite_segments(5 if method == "quintic" else 3, q, v, h, a)
+        return self._candidate(unit, h, _knot_times(h), v, a, known)
 
-    def _candidate(self, coeffs, h, knot_times, known=None):
-        def derivatives():
-            velocity = derivative(coeffs)
-            return velocity, derivative(velocity)
-
+    def _candidate(self, unit, h, knot_times, v, a, known=None):
+        """The candidate of segments in unit form (`hermite_segments`) lasting h, made from knot
+        velocities v and accelerations a (N, J), or None."""
         def worst(which, limit):
             """The largest exact peak against limit (J,): its segment, joint and value, the first
             in (segment, joint) order on ties."""
-            coeffs = derivatives()[which]
-            bounds = peak_bounds(coeffs, h)
+            bounds = derivative_bounds(unit, h)[which]
             with np.errstate(invalid="ignore"):  # inf * 0 where a limit is infinite: NaN floor
                 floor = limit * (bounds.lower / limit).max()
             peak, segment = largest_peaks(bounds, floor)
             return _first_largest(peak / limit, segment, peak)
 
         def stretched(k):
-            """The same path in time stretched by k (J,): coefficients a_i / k^i (so velocities
-            / k, accelerations / k^2), knot times k t."""
-            return self._candidate(stretch_time(coeffs, k), h * k, knot_times * k)
+            """The same path in time stretched by k (J,): the unit form is the same in x = t/h
+            (so velocities / k, accelerations / k^2), knot times k t."""
+            return self._candidate(unit, h * k, knot_times * k, None if v is None else v / k,
+                                   None if a is None else a / (k * k))
+
+        def make_polynomial():
+            coeffs = time_coefficients(unit, h, None if v is None else v[:-1],
+                                       None if a is None else a[:-1])
+            return PiecewisePolynomial(knot_times.T, coeffs, self.q[-1])
 
         return _Candidate(self.q, knot_times, worst,
-                          lambda *limits: _peak_ratio(*derivatives(), h, *limits, known),
-                          lambda: _polynomial(coeffs, knot_times, self.q[-1]), stretched=stretched)
+                          lambda *limits: _peak_ratio(derivative_bounds(unit, h), *limits, known),
+                          make_polynomial, stretched=stretched)
 
     def _knot_velocities(self, h, scale):
         q, given = self.q, self.v_knots
@@ -535,11 +536,6 @@ def _knot_times(durations):
     return times
 
 
-def _polynomial(coeffs, knot_times, q_final):
-    """Segments (N-1, J, D+1) between knot times (N, J) as one PiecewisePolynomial."""
-    return PiecewisePolynomial(knot_times.T, coeffs, q_final)
-
-
 # --- limits ----------------------------------------------------------------------------------------
 
 def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
@@ -569,40 +565,75 @@ def _rest_to_rest_peaks(q, v, a, h):
     return still[:-1] & still[1:], peak_v * d / h, peak_a * d / (h * h)
 
 
-def _peak_ratio(velocity, acceleration, h, v_max, a_max, synchronize, known=None):
+def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
     """max(|v| / v_max, sqrt(|a| / a_max)) over the segments (N-1, J) of each joint, or of all
     joints if synchronize, (J,): exact where it exceeds 1 + _LIMIT_TOLERANCE; where it does not,
     an upper bound that does not either (the limits hold, by how much does not matter).
 
-    From `peak_bounds`; where the upper bound exceeds 1 + _LIMIT_TOLERANCE, `largest_peaks`
-    solves the few segments that can reach the largest ratio the lower bounds (then the solved
-    peaks) already give, of velocity and acceleration together. known: segments (N-1, J) whose
-    exact peaks are known, and their peaks of |v| and |a| (`_rest_to_rest_peaks`), or None.
+    bounds: the PeakBounds of velocity and of acceleration (`derivative_bounds`). Squared, the
+    ratio is max((|v| / v_max)^2, |a| / a_max). Where its upper bound exceeds 1 +
+    _LIMIT_TOLERANCE, only segments whose upper bound reaches the largest ratio that the lower
+    bounds (then the exact peaks solved so far) already give can hold the maximum, less a relative
+    1e-12 for rounding; those are solved (`_peak_on_unit_interval`), largest upper bound first.
+    known: segments (N-1, J) whose exact peaks are known, and their peaks of |v| and |a|
+    (`_rest_to_rest_peaks`), or None.
     """
-    limits = ((v_max, 1.0), (a_max, 2.0))  # ratio**power = peak/limit
-    bounds = [peak_bounds(coeffs, h) for coeffs in (velocity, acceleration)]
+    velocity, acceleration = bounds
     if known is not None:  # bounds that are the peak: nothing to solve there
         where, *peaks = known
         for quantity_bounds, peak in zip(bounds, peaks):
             np.copyto(quantity_bounds.upper, peak, where=where)
             np.copyto(quantity_bounds.lower, peak, where=where)
+    inverse_v, inverse_a = 1.0 / v_max, 1.0 / a_max  # 0 where unlimited
 
-    def ratio(v_peak, a_peak):
-        each = np.maximum(v_peak / v_max, np.sqrt(a_peak / a_max))
-        return np.full(len(v_max), each.max()) if synchronize else each.max(axis=0)
+    def squared(v_peak, a_peak):  # (N-1, J)
+        v_ratio = v_peak * inverse_v
+        return np.maximum(v_ratio * v_ratio, a_peak * inverse_a)
 
-    bound = ratio(bounds[0].upper, bounds[1].upper)
-    over = bound > 1 + _LIMIT_TOLERANCE
-    if not over.any() or all(b.upper is b.lower for b in bounds):  # it holds, or is exact
-        return bound
-    floor = np.where(over, ratio(bounds[0].lower, bounds[1].lower), np.inf)
-    for (limit, power), quantity_bounds in zip(limits, bounds):
-        if quantity_bounds.upper is quantity_bounds.lower:  # exact: in floor already
-            continue
-        peak, _ = largest_peaks(quantity_bounds, limit * floor ** power)
-        joint_ratio = (peak / limit) ** (1.0 / power)
-        floor = np.fmax(floor, joint_ratio.max() if synchronize else joint_ratio)
-    return np.where(over, floor, bound)
+    def largest(squared_ratios):  # of each joint (J,), or of all (a number)
+        return squared_ratios.max() if synchronize else squared_ratios.max(axis=0)
+
+    upper = squared(velocity.upper, acceleration.upper)
+    bound = largest(upper)
+    over = bound > (1 + _LIMIT_TOLERANCE) ** 2
+    if not over.any() or (velocity.upper is velocity.lower and
+                          acceleration.upper is acceleration.lower):  # it holds, or is exact
+        return _per_joint(np.sqrt(bound), v_max.shape)
+    lower = squared(velocity.lower, acceleration.lower)
+    best = largest(lower)
+    index = np.flatnonzero((upper >= np.where(over, best, np.inf) * (1 - 2e-12)) & (upper > lower))
+    if len(index):
+        index = index[np.argsort(-upper.ravel()[index], kind="stable")]
+        joints, best = upper.shape[1], _per_joint(best, v_max.shape).tolist()
+        # Per quantity: its bounds, its limit's inverse per joint, the power that makes its
+        # ratio squared, and its upper and lower bounds at the candidates.
+        quantities = [(b, inverse.tolist(), power, b.upper.ravel()[index].tolist(),
+                       b.lower.ravel()[index].tolist())
+                      for b, inverse, power in ((velocity, inverse_v, 2), (acceleration, inverse_a, 1))]
+        for n, (i, u) in enumerate(zip(index.tolist(), upper.ravel()[index].tolist())):
+            k = 0 if synchronize else i % joints  # whose best it may raise
+            if u < best[k] * (1 - 2e-12):
+                continue
+            # The quantity with the larger bound first, the other only if it can still raise
+            # the best.
+            def squared_ratio(peak, quantity):
+                return (peak * quantity[1][i % joints]) ** quantity[2]
+
+            for b, _, _, uppers, lowers in sorted(quantities, reverse=True,
+                                                  key=lambda q: squared_ratio(q[3][n], q)):
+                if squared_ratio(uppers[n], quantities[b is acceleration]) < best[k] * (1 - 2e-12):
+                    break
+                peak = lowers[n] if uppers[n] == lowers[n] else max(lowers[n], b.solve(i))
+                best[k] = max(best[k], squared_ratio(peak, quantities[b is acceleration]))
+            if synchronize:
+                best = [best[0]] * len(best)
+        best = np.array(best)
+    return _per_joint(np.sqrt(np.where(over, best, bound)), v_max.shape)
+
+
+def _per_joint(value, shape):
+    """A value of each joint, or one for all of them, as an array of shape (J,)."""
+    return value if value.shape == shape else np.full(shape, value)
 
 
 def _first_largest(excess, segment, peak):

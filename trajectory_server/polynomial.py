@@ -15,76 +15,74 @@ from scipy.linalg.lapack import dgtsv
 from scipy.special import comb
 
 
-def cubic_coefficients(q0, q1, v0, v1, h):
-    """Cubic with position and velocity at both ends (lecture, "cubic polynomials with via points").
+_HERMITE = {  # unit-form coefficients b_0..b_D over the end values (see `hermite_segments`)
+    3: np.array([[1, 0, 0, 0],
+                 [0, 0, 1, 0],
+                 [0, 3, -2, -1],
+                 [0, -2, 1, 1]], dtype=float),
+    5: np.array([[1, 0, 0, 0, 0, 0],
+                 [0, 0, 1, 0, 0, 0],
+                 [0, 0, 0, 0, 0.5, 0],
+                 [0, 10, -6, -4, -1.5, 0.5],
+                 [0, -15, 8, 7, 1.5, -1],
+                 [0, 6, -3, -3, -0.5, 0.5]]),
+}
 
-    a0 = q0, a1 = v0, a2 = 3/h^2 (q1 - q0) - (2 v0 + v1)/h, a3 = -2/h^3 (q1 - q0) + (v0 + v1)/h^2.
-    Returns an array (..., 4).
+
+def hermite_segments(degree, q, v, h, acc=None):
+    """The segments between knots q (N, J) with velocities v (N, J) (and accelerations acc
+    (N, J), quintic; None: 0) lasting h (N-1, J or 1) seconds, in unit form: planes (D+1, N-1, J)
+    of b_k, where p = sum_k b_k x^k in x = (t - t_start) / h on [0, 1].
+
+    b = _HERMITE[degree] @ (q0, q1 - q0, v0 h, v1 h, acc0 h^2, acc1 h^2) are the lecture's
+    coefficients times h^k (a_k = b_k / h^k, `time_coefficients`):
+    cubic (lecture, "cubic polynomials with via points"): a0 = q0, a1 = v0,
+      a2 = 3/h^2 (q1 - q0) - (2 v0 + v1)/h, a3 = -2/h^3 (q1 - q0) + (v0 + v1)/h^2;
+    quintic (lecture, "quintic polynomials"): a0 = q0, a1 = v0, a2 = acc0/2,
+      a3 = (20 q1 - 20 q0 - (8 v1 + 12 v0) h - (3 acc0 - acc1) h^2) / (2 h^3),
+      a4 = (30 q0 - 30 q1 + (14 v1 + 16 v0) h + (3 acc0 - 2 acc1) h^2) / (2 h^4),
+      a5 = (12 q1 - 12 q0 - (6 v1 + 6 v0) h - (acc0 - acc1) h^2) / (2 h^5).
+    In unit form a stretch of time by k is h -> k h alone: the path in x stays the same.
     """
-    dq = q1 - q0
-    h2 = h * h
-    out = _coefficient_array(4, dq, h, v0, v1)
-    out[..., 0] = q0
-    out[..., 1] = v0
-    out[..., 2] = 3.0 * dq / h2 - (2.0 * v0 + v1) / h
-    out[..., 3] = -2.0 * dq / (h2 * h) + (v0 + v1) / h2
-    return out
+    m, j = q.shape[0] - 1, q.shape[1]
+    ends = np.empty((4 if acc is None else 6, m, j))
+    ends[0] = q[:-1]
+    np.subtract(q[1:], q[:-1], out=ends[1])
+    np.multiply(v[:-1], h, out=ends[2])
+    np.multiply(v[1:], h, out=ends[3])
+    if acc is not None:
+        h2 = h * h
+        np.multiply(acc[:-1], h2, out=ends[4])
+        np.multiply(acc[1:], h2, out=ends[5])
+    matrix = _HERMITE[degree][:, :len(ends)]
+    return (matrix @ ends.reshape(len(ends), -1)).reshape(degree + 1, m, j)
 
 
-def quintic_coefficients(q0, q1, v0, v1, acc0, acc1, h):
-    """Quintic with position, velocity and acceleration at both ends (lecture, "quintic polynomials").
+def time_coefficients(unit, h, v0=None, acc0=None):
+    """Segments in unit form, planes (D+1, M, J) of b_k, lasting h (M, J or 1) seconds -> their
+    ascending coefficients (M, J, D+1) in the local time t - t_start: a_k = b_k / h^k.
 
-    a0 = q0, a1 = v0, a2 = acc0/2,
-    a3 = (20 q1 - 20 q0 - (8 v1 + 12 v0) h - (3 acc0 - acc1) h^2) / (2 h^3),
-    a4 = (30 q0 - 30 q1 + (14 v1 + 16 v0) h + (3 acc0 - 2 acc1) h^2) / (2 h^4),
-    a5 = (12 q1 - 12 q0 - (6 v1 + 6 v0) h - (acc0 - acc1) h^2) / (2 h^5).
-    acc0 = acc1 = None: both 0, and the terms in them are skipped. Returns an array (..., 6).
+    v0 (M, J), acc0 (M, J) or None: the start velocities and accelerations the segments were
+    made from, for a_1 = v0 and a_2 = acc0 / 2 exactly (b_1 / h and 2 b_2 / h^2 round).
     """
-    dq = q1 - q0
-    h2 = h * h
-    h3 = h2 * h
-    accelerations = () if acc0 is None else (acc0, acc1)
-    out = _coefficient_array(6, dq, h, v0, v1, *accelerations)
-    out[..., 0] = q0
-    out[..., 1] = v0
-    a3 = 20.0 * dq - (8.0 * v1 + 12.0 * v0) * h
-    a4 = -30.0 * dq + (14.0 * v1 + 16.0 * v0) * h
-    a5 = 12.0 * dq - (6.0 * v1 + 6.0 * v0) * h
-    if accelerations:
-        out[..., 2] = acc0 / 2.0
-        a3 = a3 - (3.0 * acc0 - acc1) * h2
-        a4 = a4 + (3.0 * acc0 - 2.0 * acc1) * h2
-        a5 = a5 - (acc0 - acc1) * h2
-    else:
-        out[..., 2] = 0.0
-    out[..., 3] = a3 / (2.0 * h3)
-    out[..., 4] = a4 / (2.0 * h3 * h)
-    out[..., 5] = a5 / (2.0 * h3 * h2)
-    return out
-
-
-def stretch_time(coeffs, k):
-    """Coefficients (..., D+1) of p(t / k), the same path in time stretched by k (broadcastable
-    to (...)): a_i / k^i, so velocities / k and accelerations / k^2."""
-    d1 = coeffs.shape[-1]
-    factors = (1.0 / np.asarray(k)) ** np.arange(d1).reshape((-1,) + (1,) * (coeffs.ndim - 1))
-    return _from_planes(_planes(coeffs) * factors)
-
-
-def _coefficient_array(count, *values):
-    """An empty (..., count) array for coefficients of values that broadcast to (...), stored
-    as planes (each coefficient contiguous), so that arithmetic on it runs along whole planes."""
-    return _from_planes(np.empty((count,) + np.broadcast(*values).shape))
+    planes = np.empty(unit.shape)
+    planes[0] = unit[0]
+    inverse = 1.0 / h
+    power = inverse  # 1/h^k, by repeated products (faster than numpy's pow)
+    for k in range(1, len(unit)):
+        np.multiply(unit[k], power, out=planes[k])
+        if k + 1 < len(unit):
+            power = power * inverse
+    if v0 is not None:
+        planes[1] = v0
+    if acc0 is not None:
+        np.multiply(acc0, 0.5, out=planes[2])
+    return planes.transpose(1, 2, 0)  # a view: the planes stay contiguous
 
 
 def _planes(coeffs):
     """(D+1, ...) view of coefficients (..., D+1): one plane per power."""
     return coeffs.transpose((coeffs.ndim - 1,) + tuple(range(coeffs.ndim - 1)))
-
-
-def _from_planes(planes):
-    """(..., D+1) view of coefficient planes (D+1, ...)."""
-    return planes.transpose(tuple(range(1, planes.ndim)) + (0,))
 
 
 def heuristic_via_velocities(positions, durations):
@@ -123,7 +121,7 @@ def spline_via_velocities(positions, durations, v_start, v_end):
         below, above = (h[2:n + 1], h[:n - 1]) if n > 1 else (h[:1], h[:1])
         return dgtsv(below, 2.0 * (h[:n] + h[1:n + 1]), above, b)[3]
 
-    if (durations == durations[:, :1]).all():
+    if durations.shape[1] == 1 or (durations == durations[:, :1]).all():
         return solve(durations[:, 0], rhs)
     return np.stack([solve(durations[:, j], rhs[:, j]) for j in range(positions.shape[1])], axis=1)
 
@@ -227,7 +225,8 @@ HULL_PIECES = 4
 def _hull_matrix(d):
     """(D+1, P (D+1)): ascending coefficients a_k of p(x) on [0, 1] @ it = the Bernstein
     coefficients of p on each of P = HULL_PIECES equal pieces [u, u + w], whose convex hull holds p
-    there: max |p| <= max |b|, and the first and last of each piece are p(u) and p(u + w).
+    there: max |p| <= max |b|. The first 2 P columns are the first and the last of each piece,
+    p(u) and p(u + w).
 
     On a piece, p(u + w y) = sum_k a'_k y^k with a'_k = sum_{m >= k} C(m, k) u^(m-k) w^k a_m, and
     its Bernstein coefficients are b_i = sum_{k <= i} C(i, k) / C(D, k) a'_k.
@@ -235,25 +234,20 @@ def _hull_matrix(d):
     k, i = np.arange(d + 1)[:, None], np.arange(d + 1)
     bernstein = np.where(k <= i, comb(i, k) / comb(d, k), 0.0)
     w = 1.0 / HULL_PIECES
-    return np.concatenate([
+    pieces = np.stack([
         np.where(k >= i, comb(k, i) * (piece * w) ** np.maximum(k - i, 0) * w ** i, 0.0) @ bernstein
-        for piece in range(HULL_PIECES)], axis=1)
-
-
-@lru_cache(maxsize=None)
-def _piece_ends(d):
-    """Rows of `_hull_matrix(d).T` that are values of p: the first and last of each piece."""
-    return np.concatenate([np.arange(0, HULL_PIECES * (d + 1), d + 1),
-                           np.arange(d, HULL_PIECES * (d + 1), d + 1)])
+        for piece in range(HULL_PIECES)], axis=1)  # (D+1, P, D+1)
+    return np.concatenate([pieces[:, :, 0], pieces[:, :, d], pieces[:, :, 1:d].reshape(d + 1, -1)],
+                          axis=1)
 
 
 class PeakBounds(NamedTuple):
-    """`peak_bounds` of segments (...): upper and lower bounds on each `peak_abs` (the same
-    array where they are exact), and the polynomials in x = t/h as planes (D+1, S) to solve."""
+    """Bounds on the exact peak |p| of each segment (...): upper and lower (the same array where
+    they are exact), and solve(i), the exact peak of segment i (index into the flat (...))."""
 
     upper: np.ndarray
     lower: np.ndarray
-    unit: np.ndarray
+    solve: object
 
 
 def peak_bounds(coeffs, h):
@@ -264,11 +258,18 @@ def peak_bounds(coeffs, h):
     exact peak. Degree <= 2: the ends and the vertex x = -c_1 / (2 c_2) (in x = t/h) give the
     exact peak, returned as both. coeffs (..., D+1), h broadcastable to (...).
     """
-    shape, d = coeffs.shape[:-1], coeffs.shape[-1] - 1
-    if d < 0:  # the derivative of a constant
+    shape = coeffs.shape[:-1]
+    if coeffs.shape[-1] == 0:  # the derivative of a constant
+        return _unit_peak_bounds(np.zeros((0, math.prod(shape))), shape)
+    return _unit_peak_bounds(_unit_interval(coeffs, h), shape)
+
+
+def _unit_peak_bounds(b, shape):
+    """`peak_bounds` of polynomials on [0, 1] given as planes (D+1, S), shaped (...) of size S."""
+    d = len(b) - 1
+    if d < 0:  # the derivative of a constant: 0
         zero = np.zeros(shape)
-        return PeakBounds(zero, zero, np.zeros((0, zero.size)))
-    b = _unit_interval(coeffs, h)
+        return PeakBounds(zero, zero, lambda i: 0.0)
     if d < 3:
         peak = np.maximum(np.abs(b[0]), np.abs(b.sum(axis=0)))
         if d == 2:
@@ -276,10 +277,69 @@ def peak_bounds(coeffs, h):
                 x = np.fmin(np.fmax(-0.5 * b[1] / b[2], 0.0), 1.0)  # fmax: NaN -> 0
             np.maximum(peak, np.abs((b[2] * x + b[1]) * x + b[0]), out=peak)
         peak = peak.reshape(shape)
-        return PeakBounds(peak, peak, b)
-    hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments)
+        return PeakBounds(peak, peak, peak.ravel().__getitem__)
+    hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments), the pieces' ends first
     return PeakBounds(hull.max(axis=0).reshape(shape),
-                      hull[_piece_ends(d)].max(axis=0).reshape(shape), b)
+                      hull[:2 * HULL_PIECES].max(axis=0).reshape(shape),
+                      lambda i: _peak_on_unit_interval(b[:, i].tolist()))
+
+
+def derivative_bounds(unit, h):
+    """`peak_bounds` of the velocity and of the acceleration of segments in unit form (planes
+    (D+1, M, J), lasting h (M, J or 1) seconds), from the unit form itself: in x = t/h the
+    velocity is P'(x) / h with P'(x) = sum_k k b_k x^(k-1), the acceleration P''(x) / h^2.
+
+    Up to cubic segments both are exact: velocity at the ends and the vertex, acceleration at
+    the ends. Higher degrees are bounded by the Bernstein coefficients of P' and P'' on
+    HULL_PIECES pieces, all in one product (`_derivative_hull_matrix`).
+    """
+    d1, shape = len(unit), unit.shape[1:]
+    b = unit.reshape(d1, -1)
+    inverse = np.empty(shape)
+    inverse[...] = 1.0 / h  # broadcast, by a copy
+    inverse = inverse.reshape(-1)
+    if d1 <= 4:
+        velocity = b[1:] * (np.arange(1.0, d1)[:, None] * inverse)
+        acceleration = velocity[1:] * (np.arange(1.0, d1 - 1)[:, None] * inverse)
+        return _unit_peak_bounds(velocity, shape), _unit_peak_bounds(acceleration, shape)
+    matrix, groups = _derivative_hull_matrix(d1)
+    hull = np.abs(matrix @ b)
+    lower_v, upper_v, lower_a, upper_a = (hull[start:end].max(axis=0) for start, end in groups)
+    np.maximum(upper_v, lower_v, out=upper_v)
+    np.maximum(upper_a, lower_a, out=upper_a)
+    for bound in (lower_v, upper_v):
+        bound *= inverse
+    inverse_squared = inverse * inverse
+    for bound in (lower_a, upper_a):
+        bound *= inverse_squared
+
+    def solver(order):
+        def solve(i):
+            """P' (order 1) or P'' (order 2) of segment i / h^order, exactly."""
+            column = b[:, i].tolist()
+            derivative = [math.perm(k, order) * column[k] for k in range(order, d1)]
+            return _peak_on_unit_interval(derivative) * inverse[i] ** order
+        return solve
+
+    return (PeakBounds(upper_v.reshape(shape), lower_v.reshape(shape), solver(1)),
+            PeakBounds(upper_a.reshape(shape), lower_a.reshape(shape), solver(2)))
+
+
+@lru_cache(maxsize=None)
+def _derivative_hull_matrix(d1):
+    """Unit-form planes b (D+1, S) @ the matrix (rows, D+1) = the Bernstein coefficients of
+    P'(x) on HULL_PIECES pieces (the pieces' ends first), then those of P''(x); with the rows
+    (start, end) of the four groups: the ends and the rest of P', the ends and the rest of P''."""
+    rows, groups = [], []
+    for order in (1, 2):
+        derivative = np.zeros((d1 - order, d1))  # P^(order) = sum_k k!/(k - order)! b_k x^(k-order)
+        for k in range(order, d1):
+            derivative[k - order, k] = math.perm(k, order)
+        hull = _hull_matrix(d1 - 1 - order).T @ derivative
+        start = sum(len(r) for r in rows)
+        groups += [(start, start + 2 * HULL_PIECES), (start + 2 * HULL_PIECES, start + len(hull))]
+        rows.append(hull)
+    return np.concatenate(rows), groups
 
 
 def value_bounds(coeffs, h):
@@ -295,13 +355,13 @@ def largest_peaks(bounds, floor):
     """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
     first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
 
-    bounds = peak_bounds(coeffs (M, J, D+1), h). Only a segment whose upper bound reaches both
+    bounds: PeakBounds of segments (M, J) (`peak_bounds`, `derivative_bounds`). Only a segment whose upper bound reaches both
     floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
     far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
     (`_peak_on_unit_interval`) in order of their upper bound, largest first, and update their
     joint's largest and first segment in place of an (M, J) copy of the lower bounds.
     """
-    upper, lower, unit = bounds
+    upper, lower, solve = bounds
     largest, first = lower.max(axis=0), lower.argmax(axis=0)
     best = np.fmax(largest, floor) * (1.0 - 1e-12)
     index = np.flatnonzero((upper >= best) & (upper > lower))  # segment * J + joint
@@ -312,7 +372,7 @@ def largest_peaks(bounds, floor):
                              lower.ravel()[index].tolist()):
             s, k = divmod(i, upper.shape[1])
             if u >= best[k]:  # NaN floors (0 peaks over infinite limits) solve nothing
-                exact = max(low, _peak_on_unit_interval(unit[:, i].tolist()))
+                exact = max(low, solve(i))
                 if exact > largest[k] or (exact == largest[k] and s < first[k]):
                     largest[k], first[k] = exact, s
                 best[k] = max(best[k], exact * (1.0 - 1e-12))
