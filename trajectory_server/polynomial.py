@@ -93,8 +93,7 @@ def heuristic_via_velocities(positions, durations):
     """
     slopes = (positions[1:] - positions[:-1]) / durations
     before, after = slopes[:-1], slopes[1:]
-    same_sign = np.sign(before) * np.sign(after) > 0
-    return np.where(same_sign, 0.5 * (before + after), 0.0)
+    return np.where(before * after > 0, 0.5 * (before + after), 0.0)  # > 0: the same sign
 
 
 def spline_via_velocities(positions, durations, v_start, v_end):
@@ -303,7 +302,7 @@ def derivative_bounds(unit, h):
         acceleration = velocity[1:] * (np.arange(1.0, d1 - 1)[:, None] * inverse)
         return _unit_peak_bounds(velocity, shape), _unit_peak_bounds(acceleration, shape)
     matrix, groups = _derivative_hull_matrix(d1)
-    hull = np.abs(matrix @ b)
+    hull = np.abs(matrix @ b[1:])  # b_0 does not move P' or P''
     lower_v, upper_v, lower_a, upper_a = (hull[start:end].max(axis=0) for start, end in groups)
     np.maximum(upper_v, lower_v, out=upper_v)
     np.maximum(upper_a, lower_a, out=upper_a)
@@ -328,8 +327,9 @@ def derivative_bounds(unit, h):
 @lru_cache(maxsize=None)
 def _derivative_hull_matrix(d1):
     """Unit-form planes b (D+1, S) @ the matrix (rows, D+1) = the Bernstein coefficients of
-    P'(x) on HULL_PIECES pieces (the pieces' ends first), then those of P''(x); with the rows
-    (start, end) of the four groups: the ends and the rest of P', the ends and the rest of P''."""
+    P'(x) on HULL_PIECES pieces (the pieces' ends first), then those of P''(x), from b_1..b_D
+    (the matrix's columns); with the rows (start, end) of the four groups: the ends and the rest
+    of P', the ends and the rest of P''."""
     rows, groups = [], []
     for order in (1, 2):
         derivative = np.zeros((d1 - order, d1))  # P^(order) = sum_k k!/(k - order)! b_k x^(k-order)
@@ -339,7 +339,7 @@ def _derivative_hull_matrix(d1):
         start = sum(len(r) for r in rows)
         groups += [(start, start + 2 * HULL_PIECES), (start + 2 * HULL_PIECES, start + len(hull))]
         rows.append(hull)
-    return np.concatenate(rows), groups
+    return np.concatenate(rows)[:, 1:], groups
 
 
 def value_bounds(coeffs, h):
