@@ -572,9 +572,8 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
 
     bounds: the PeakBounds of velocity and of acceleration (`derivative_bounds`). Squared, the
     ratio is max((|v| / v_max)^2, |a| / a_max). Where its upper bound exceeds 1 +
-    _LIMIT_TOLERANCE, only segments whose upper bound reaches the largest ratio that the lower
-    bounds (then the exact peaks solved so far) already give can hold the maximum, less a relative
-    1e-12 for rounding; those are solved (`_peak_on_unit_interval`), largest upper bound first.
+    _LIMIT_TOLERANCE, the segment with the largest upper bound is solved exactly
+    (`PeakBounds.solve`), then those whose upper bound reaches the ratio it gives.
     known: segments (N-1, J) whose exact peaks are known, and their peaks of |v| and |a|
     (`_rest_to_rest_peaks`), or None.
     """
@@ -599,36 +598,42 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
     if not over.any() or (velocity.upper is velocity.lower and
                           acceleration.upper is acceleration.lower):  # it holds, or is exact
         return _per_joint(np.sqrt(bound), v_max.shape)
-    lower = squared(velocity.lower, acceleration.lower)
-    best = largest(lower)
-    index = np.flatnonzero((upper >= np.where(over, best, np.inf) * (1 - 2e-12)) & (upper > lower))
-    if len(index):
-        index = index[np.argsort(-upper.ravel()[index], kind="stable")]
-        joints, best = upper.shape[1], _per_joint(best, v_max.shape).tolist()
-        # Per quantity: its bounds, its limit's inverse per joint, the power that makes its
-        # ratio squared, and its upper and lower bounds at the candidates.
-        quantities = [(b, inverse.tolist(), power, b.upper.ravel()[index].tolist(),
-                       b.lower.ravel()[index].tolist())
-                      for b, inverse, power in ((velocity, inverse_v, 2), (acceleration, inverse_a, 1))]
-        for n, (i, u) in enumerate(zip(index.tolist(), upper.ravel()[index].tolist())):
-            k = 0 if synchronize else i % joints  # whose best it may raise
-            if u < best[k] * (1 - 2e-12):
-                continue
-            # The quantity with the larger bound first, the other only if it can still raise
-            # the best.
-            def squared_ratio(peak, quantity):
-                return (peak * quantity[1][i % joints]) ** quantity[2]
-
-            for b, _, _, uppers, lowers in sorted(quantities, reverse=True,
-                                                  key=lambda q: squared_ratio(q[3][n], q)):
-                if squared_ratio(uppers[n], quantities[b is acceleration]) < best[k] * (1 - 2e-12):
-                    break
-                peak = lowers[n] if uppers[n] == lowers[n] else max(lowers[n], b.solve(i))
-                best[k] = max(best[k], squared_ratio(peak, quantities[b is acceleration]))
-            if synchronize:
-                best = [best[0]] * len(best)
+    # The segment with the largest upper bound (of all, or of each joint over), solved, gives
+    # a ratio that the maximum reaches; only segments whose upper bound reaches it too, less a
+    # relative 2e-12 for rounding, can hold the maximum, and those are solved as well.
+    limits = [inverse_v.tolist(), inverse_a.tolist()]
+    joints = upper.shape[1]
+    tops = [int(upper.argmax())] if synchronize else \
+        (upper.argmax(axis=0) * joints + np.arange(joints))[over].tolist()
+    best = [0.0] * (1 if synchronize else joints)
+    for i in tops:
+        best[i % len(best)] = _raise_best(0.0, bounds, limits, i)
+    best = np.array(best)
+    index = np.flatnonzero(upper >= np.where(over, best, np.inf) * (1 - 2e-12))
+    if len(index) > len(tops):
+        best = best.tolist()
+        for i in index[np.argsort(-upper.ravel()[index], kind="stable")].tolist():
+            if i not in tops:
+                best[i % len(best)] = _raise_best(best[i % len(best)], bounds, limits, i)
         best = np.array(best)
     return _per_joint(np.sqrt(np.where(over, best, bound)), v_max.shape)
+
+
+def _raise_best(best, bounds, inverse_limits, i):
+    """The larger of best and the exact squared ratio (`_peak_ratio`) of segment i (an index
+    into the flat (N-1, J)): of velocity and of acceleration, the one with the larger upper bound
+    first, and the other only if its upper bound can still reach best."""
+    joint = i % len(inverse_limits[0])
+    ratios = sorted((((quantity.upper.flat[i] * inverse[joint]) ** power, quantity, inverse[joint],
+                      power) for quantity, inverse, power in zip(bounds, inverse_limits, (2, 1))),
+                    key=lambda ratio: ratio[0], reverse=True)
+    for upper, quantity, inverse, power in ratios:
+        if upper < best * (1 - 2e-12):
+            break
+        lower = quantity.lower.flat[i]
+        peak = lower if quantity.upper.flat[i] == lower else max(lower, quantity.solve(i))
+        best = max(best, (peak * inverse) ** power)
+    return best
 
 
 def _per_joint(value, shape):

@@ -222,10 +222,10 @@ HULL_PIECES = 4
 
 @lru_cache(maxsize=None)
 def _hull_matrix(d):
-    """(D+1, P (D+1)): ascending coefficients a_k of p(x) on [0, 1] @ it = the Bernstein
+    """(D+1, P D + 1): ascending coefficients a_k of p(x) on [0, 1] @ it = the Bernstein
     coefficients of p on each of P = HULL_PIECES equal pieces [u, u + w], whose convex hull holds p
-    there: max |p| <= max |b|. The first 2 P columns are the first and the last of each piece,
-    p(u) and p(u + w).
+    there: max |p| <= max |b|. The first P + 1 columns are the values of p at the pieces' ends,
+    x = 0, w, ..., 1 (each piece's first and last coefficients); the others its inner ones.
 
     On a piece, p(u + w y) = sum_k a'_k y^k with a'_k = sum_{m >= k} C(m, k) u^(m-k) w^k a_m, and
     its Bernstein coefficients are b_i = sum_{k <= i} C(i, k) / C(D, k) a'_k.
@@ -236,7 +236,8 @@ def _hull_matrix(d):
     pieces = np.stack([
         np.where(k >= i, comb(k, i) * (piece * w) ** np.maximum(k - i, 0) * w ** i, 0.0) @ bernstein
         for piece in range(HULL_PIECES)], axis=1)  # (D+1, P, D+1)
-    return np.concatenate([pieces[:, :, 0], pieces[:, :, d], pieces[:, :, 1:d].reshape(d + 1, -1)],
+    # A piece's last coefficient is the next one's first: p at the P + 1 ends, then the rest.
+    return np.concatenate([pieces[:, :, 0], pieces[:, -1:, d], pieces[:, :, 1:d].reshape(d + 1, -1)],
                           axis=1)
 
 
@@ -279,7 +280,7 @@ def _unit_peak_bounds(b, shape):
         return PeakBounds(peak, peak, peak.ravel().__getitem__)
     hull = np.abs(_hull_matrix(d).T @ b)  # (pieces (D+1), segments), the pieces' ends first
     return PeakBounds(hull.max(axis=0).reshape(shape),
-                      hull[:2 * HULL_PIECES].max(axis=0).reshape(shape),
+                      hull[:HULL_PIECES + 1].max(axis=0).reshape(shape),
                       lambda i: _peak_on_unit_interval(b[:, i].tolist()))
 
 
@@ -337,7 +338,7 @@ def _derivative_hull_matrix(d1):
             derivative[k - order, k] = math.perm(k, order)
         hull = _hull_matrix(d1 - 1 - order).T @ derivative
         start = sum(len(r) for r in rows)
-        groups += [(start, start + 2 * HULL_PIECES), (start + 2 * HULL_PIECES, start + len(hull))]
+        groups += [(start, start + HULL_PIECES + 1), (start + HULL_PIECES + 1, start + len(hull))]
         rows.append(hull)
     return np.concatenate(rows)[:, 1:], groups
 
