@@ -449,7 +449,8 @@ class _Polynomial:
             return PiecewisePolynomial(knot_times.T, coeffs, self.q[-1])
 
         return _Candidate(self.q, knot_times, worst,
-                          lambda *limits: _peak_ratio(derivative_bounds(unit, h), *limits, known),
+                          lambda *limits: _peak_ratio(derivative_bounds(unit, h, lower=False),
+                                                      *limits, known),
                           make_polynomial, stretched=stretched)
 
     def _knot_velocities(self, h, scale):
@@ -578,11 +579,10 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
     (`_rest_to_rest_peaks`), or None.
     """
     velocity, acceleration = bounds
-    if known is not None:  # bounds that are the peak: nothing to solve there
+    if known is not None:  # bounds that are the peak
         where, *peaks = known
         for quantity_bounds, peak in zip(bounds, peaks):
             np.copyto(quantity_bounds.upper, peak, where=where)
-            np.copyto(quantity_bounds.lower, peak, where=where)
     inverse_v, inverse_a = 1.0 / v_max, 1.0 / a_max  # 0 where unlimited
 
     def squared(v_peak, a_peak):  # (N-1, J)
@@ -630,8 +630,8 @@ def _raise_best(best, bounds, inverse_limits, i):
     for upper, quantity, inverse, power in ratios:
         if upper < best * (1 - 2e-12):
             break
-        lower = quantity.lower.flat[i]
-        peak = lower if quantity.upper.flat[i] == lower else max(lower, quantity.solve(i))
+        exact = quantity.upper is quantity.lower
+        peak = quantity.upper.flat[i] if exact else quantity.solve(i)
         best = max(best, (peak * inverse) ** power)
     return best
 

@@ -243,7 +243,8 @@ def _hull_matrix(d):
 
 class PeakBounds(NamedTuple):
     """Bounds on the exact peak |p| of each segment (...): upper and lower (the same array where
-    they are exact), and solve(i), the exact peak of segment i (index into the flat (...))."""
+    they are exact; None where not asked for), and solve(i), the exact peak of segment i (an
+    index into the flat (...))."""
 
     upper: np.ndarray
     lower: np.ndarray
@@ -284,14 +285,15 @@ def _unit_peak_bounds(b, shape):
                       lambda i: _peak_on_unit_interval(b[:, i].tolist()))
 
 
-def derivative_bounds(unit, h):
+def derivative_bounds(unit, h, lower=True):
     """`peak_bounds` of the velocity and of the acceleration of segments in unit form (planes
     (D+1, M, J), lasting h (M, J or 1) seconds), from the unit form itself: in x = t/h the
     velocity is P'(x) / h with P'(x) = sum_k k b_k x^(k-1), the acceleration P''(x) / h^2.
 
     Up to cubic segments both are exact: velocity at the ends and the vertex, acceleration at
     the ends. Higher degrees are bounded by the Bernstein coefficients of P' and P'' on
-    HULL_PIECES pieces, all in one product (`_derivative_hull_matrix`).
+    HULL_PIECES pieces, all in one product (`_derivative_hull_matrix`); lower=False leaves
+    their lower bounds out (None).
     """
     d1, shape = len(unit), unit.shape[1:]
     b = unit.reshape(d1, -1)
@@ -302,16 +304,16 @@ def derivative_bounds(unit, h):
         velocity = b[1:] * (np.arange(1.0, d1)[:, None] * inverse)
         acceleration = velocity[1:] * (np.arange(1.0, d1 - 1)[:, None] * inverse)
         return _unit_peak_bounds(velocity, shape), _unit_peak_bounds(acceleration, shape)
-    matrix, groups = _derivative_hull_matrix(d1)
+    matrix, (ends_v, rows_v, ends_a, rows_a) = _derivative_hull_matrix(d1)
     hull = np.abs(matrix @ b[1:])  # b_0 does not move P' or P''
-    lower_v, upper_v, lower_a, upper_a = (hull[start:end].max(axis=0) for start, end in groups)
-    np.maximum(upper_v, lower_v, out=upper_v)
-    np.maximum(upper_a, lower_a, out=upper_a)
-    for bound in (lower_v, upper_v):
-        bound *= inverse
+    upper_v, upper_a = hull[:rows_v].max(axis=0), hull[rows_v:].max(axis=0)
+    upper_v *= inverse
     inverse_squared = inverse * inverse
-    for bound in (lower_a, upper_a):
-        bound *= inverse_squared
+    upper_a *= inverse_squared
+    lower_v = lower_a = None
+    if lower:
+        lower_v = (hull[:ends_v].max(axis=0) * inverse).reshape(shape)
+        lower_a = (hull[rows_v:ends_a].max(axis=0) * inverse_squared).reshape(shape)
 
     def solver(order):
         def solve(i):
@@ -321,26 +323,25 @@ def derivative_bounds(unit, h):
             return _peak_on_unit_interval(derivative) * inverse[i] ** order
         return solve
 
-    return (PeakBounds(upper_v.reshape(shape), lower_v.reshape(shape), solver(1)),
-            PeakBounds(upper_a.reshape(shape), lower_a.reshape(shape), solver(2)))
+    return (PeakBounds(upper_v.reshape(shape), lower_v, solver(1)),
+            PeakBounds(upper_a.reshape(shape), lower_a, solver(2)))
 
 
 @lru_cache(maxsize=None)
 def _derivative_hull_matrix(d1):
     """Unit-form planes b (D+1, S) @ the matrix (rows, D+1) = the Bernstein coefficients of
-    P'(x) on HULL_PIECES pieces (the pieces' ends first), then those of P''(x), from b_1..b_D
-    (the matrix's columns); with the rows (start, end) of the four groups: the ends and the rest
-    of P', the ends and the rest of P''."""
-    rows, groups = [], []
+    P'(x) on HULL_PIECES pieces (its values at the pieces' ends first), then those of P''(x)
+    (likewise), from b_1..b_D (the matrix's columns); with the row counts (P' ends, P', then
+    P'' ends, P' and P'') that end each group."""
+    rows, ends = [], []
     for order in (1, 2):
         derivative = np.zeros((d1 - order, d1))  # P^(order) = sum_k k!/(k - order)! b_k x^(k-order)
         for k in range(order, d1):
             derivative[k - order, k] = math.perm(k, order)
-        hull = _hull_matrix(d1 - 1 - order).T @ derivative
         start = sum(len(r) for r in rows)
-        groups += [(start, start + HULL_PIECES + 1), (start + HULL_PIECES + 1, start + len(hull))]
-        rows.append(hull)
-    return np.concatenate(rows)[:, 1:], groups
+        rows.append(_hull_matrix(d1 - 1 - order).T @ derivative)
+        ends += [start + HULL_PIECES + 1, start + len(rows[-1])]
+    return np.concatenate(rows)[:, 1:], tuple(ends)
 
 
 def value_bounds(coeffs, h):
