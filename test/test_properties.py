@@ -342,8 +342,9 @@ def test_on_limit_reject_names_the_first_of_equal_peaks():
 @pytest.mark.parametrize("synchronize", [True, False])
 @pytest.mark.parametrize("seed", range(6))
 def test_stretch_by_scaled_coefficients_is_the_plan_on_stretched_times(method, synchronize, seed):
-    """on_limit="scale" stretches the coefficients (a_i / k^i) instead of planning again: the same
-    trajectory as planning on times k t with velocities v / k and accelerations a / k^2."""
+    """on_limit="scale" stretches the segments' durations (h -> k h, the same path in x = t/h)
+    instead of planning again: the same trajectory as planning on times k t with velocities v / k
+    and accelerations a / k^2."""
     rng, q, times = random_goal(seed, n=6)
     given = {}
     if method in ("cubic", "quintic"):

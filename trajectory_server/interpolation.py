@@ -10,9 +10,9 @@ Timing
   and ``on_limit="scale"`` stretches the time *uniformly* by the smallest factor k that fits
   (``Trajectory.time_scale``); given knot velocities become v/k and accelerations a/k^2, so the
   path keeps its shape. For the polynomial methods the peaks then scale exactly as 1/k and 1/k^2,
-  so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step, applied to the coefficients
-  (a_i -> a_i / k^i) instead of planning again; LSPB keeps its blend acceleration,
-  so k is found by a short fixed-point iteration. LSPB blends that do not fit the given times
+  so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step, applied to the segments' durations
+  (h -> k h, their unit form in x = t/h kept) instead of planning again; LSPB keeps its blend
+  acceleration, so k is found by a short fixed-point iteration. LSPB blends that do not fit the given times
   raise (naming the smallest acceleration that fits) when blend_acceleration was given, or with
   on_limit="reject"; when they run at max_acceleration, "scale" stretches the time to fit them.
 * ``times=None``: each segment starts from the exact rest-to-rest minimum time of the method for
@@ -404,7 +404,7 @@ class _Polynomial:
         # None from rest; else they replace the first knot's values where they are not 0
         self.v_start, self.a_start = v_start, a_start
         # Times from the limits: the rest-to-rest segments that set them reach their limits
-        # exactly, a tie that `largest_peaks` would solve segment by segment.
+        # exactly, a tie that `_peak_ratio` would solve segment by segment.
         self.rest_to_rest_ties = rest_to_rest_ties
 
     def __call__(self, h, scale):

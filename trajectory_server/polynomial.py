@@ -316,11 +316,12 @@ def derivative_bounds(unit, h, lower=True):
         lower_a = (hull[rows_v:ends_a].max(axis=0) * inverse_squared).reshape(shape)
 
     def solver(order):
+        factors = [math.perm(k, order) for k in range(order, d1)]  # of b_k in P^(order)
+
         def solve(i):
-            """P' (order 1) or P'' (order 2) of segment i / h^order, exactly."""
-            column = b[:, i].tolist()
-            derivative = [math.perm(k, order) * column[k] for k in range(order, d1)]
-            return _peak_on_unit_interval(derivative) * inverse[i] ** order
+            """max |P'| / h (order 1) or |P''| / h^2 (order 2) of segment i, exactly."""
+            derivative = [f * c for f, c in zip(factors, b[order:, i].tolist())]
+            return _peak_on_unit_interval(derivative) * float(inverse[i]) ** order
         return solve
 
     return (PeakBounds(upper_v.reshape(shape), lower_v, solver(1)),
@@ -357,11 +358,12 @@ def largest_peaks(bounds, floor):
     """Per joint, the largest exact |p| over its segments where it reaches floor (J,), and the
     first segment that holds it: values (J,) and segments (J,). Below floor: a lower bound.
 
-    bounds: PeakBounds of segments (M, J) (`peak_bounds`, `derivative_bounds`). Only a segment whose upper bound reaches both
-    floor and the largest |p| known for its joint (the lower bounds, then the peaks solved so
-    far), less a relative 1e-12 for rounding, can hold the maximum; those are solved
-    (`_peak_on_unit_interval`) in order of their upper bound, largest first, and update their
-    joint's largest and first segment in place of an (M, J) copy of the lower bounds.
+    bounds: PeakBounds of segments (M, J), with lower bounds (`peak_bounds`, `derivative_bounds`).
+    Only a segment whose upper bound reaches both floor and the largest |p| known for its joint
+    (the lower bounds, then the peaks solved so far), less a relative 1e-12 for rounding, can
+    hold the maximum; those are solved (`PeakBounds.solve`) in order of their upper bound,
+    largest first, and update their joint's largest and first segment in place of an (M, J) copy
+    of the lower bounds.
     """
     upper, lower, solve = bounds
     largest, first = lower.max(axis=0), lower.argmax(axis=0)
