@@ -249,7 +249,8 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
     velocity[0, 0, 1:] = 0.0  # a constant: the peak at both ends
     acceleration = derivative(velocity)
     peak_v, peak_a = peak_abs(velocity, h), peak_abs(acceleration, h)
-    for loose in (1.0, 3.0):  # limits that bind somewhere, and limits that hold everywhere
+    # Limits that bind somewhere, that hold everywhere, and that bind on joints 0 and 2 only.
+    for loose in (np.ones(4), np.full(4, 3.0), np.array([1.0, 3.0, 1.0, 3.0])):
         v_max = peak_v.max() * rng.uniform(0.3, 1.3, 4) * loose
         a_max = peak_a.max() * rng.uniform(0.3, 1.3, 4) * loose ** 2
         brute = np.maximum(peak_v / v_max, np.sqrt(peak_a / a_max)).max(axis=0)
@@ -260,6 +261,23 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
         np.testing.assert_allclose(ratio[over], expected[over], rtol=1e-14)
         assert np.all(ratio[~over] <= 1 + _LIMIT_TOLERANCE)
         assert np.all(ratio >= expected * (1 - 1e-12))
+
+
+@pytest.mark.parametrize("synchronize", [True, False])
+def test_peak_ratio_solves_past_a_loose_top_bound_while_another_joint_holds(synchronize):
+    """Joint 0's segment with the largest upper bound, 4 x^2 (1 - x) (bound 0.625, peak 16/27 at
+    x = 2/3), is not the one with the largest peak, 0.61 x (0.61 at x = 1); joint 1 holds its
+    limit. The ratio is 0.61 / 0.5 all the same."""
+    from trajectory_server.interpolation import _peak_ratio
+    from trajectory_server.polynomial import derivative, peak_bounds
+    velocity = np.zeros((2, 2, 4))  # (segments, joints, cubic coefficients), h = 1 s
+    velocity[0, 0, 2:] = 4.0, -4.0
+    velocity[1, 0, 1] = 0.61
+    velocity[:, 1, 1] = 0.1
+    bounds = (peak_bounds(velocity, 1.0), peak_bounds(derivative(velocity), 1.0))
+    assert bounds[0].upper[0, 0] > bounds[0].upper[1, 0] > 16 / 27  # the premise
+    ratio = _peak_ratio(bounds, np.array([0.5, 1.0]), np.full(2, np.inf), synchronize)
+    np.testing.assert_allclose(ratio, [1.22, 1.22 if synchronize else 0.1], rtol=1e-14)
 
 
 def awkward_polynomials(rng, degree, count):

@@ -584,39 +584,31 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
         for quantity_bounds, peak in zip(bounds, peaks):
             np.copyto(quantity_bounds.upper, peak, where=where)
     inverse_v, inverse_a = 1.0 / v_max, 1.0 / a_max  # 0 where unlimited
-
-    def squared(v_peak, a_peak):  # (N-1, J)
-        v_ratio = v_peak * inverse_v
-        return np.maximum(v_ratio * v_ratio, a_peak * inverse_a)
-
-    def largest(squared_ratios):  # of each joint (J,), or of all (a number)
-        return squared_ratios.max() if synchronize else squared_ratios.max(axis=0)
-
-    upper = squared(velocity.upper, acceleration.upper)
-    bound = largest(upper)
-    over = bound > (1 + _LIMIT_TOLERANCE) ** 2
-    if not over.any() or (velocity.upper is velocity.lower and
-                          acceleration.upper is acceleration.lower):  # it holds, or is exact
-        return _per_joint(np.sqrt(bound), v_max.shape)
-    # The segment with the largest upper bound (of all, or of each joint over), solved, gives
-    # a ratio that the maximum reaches; only segments whose upper bound reaches it too, less a
-    # relative 2e-12 for rounding, can hold the maximum, and those are solved as well.
-    limits = [inverse_v.tolist(), inverse_a.tolist()]
+    upper = velocity.upper * inverse_v  # (N-1, J) squared ratios' upper bounds, in place
+    np.multiply(upper, upper, out=upper)
+    np.maximum(upper, acceleration.upper * inverse_a, out=upper)
+    # The segment with the largest upper bound (of all, or of each joint), flat index segment *
+    # J + joint, and that bound (the ratio where it holds).
     joints = upper.shape[1]
-    tops = [int(upper.argmax())] if synchronize else \
-        (upper.argmax(axis=0) * joints + np.arange(joints))[over].tolist()
-    best = [0.0] * (1 if synchronize else joints)
-    for i in tops:
-        best[i % len(best)] = _raise_best(0.0, bounds, limits, i)
-    best = np.array(best)
-    index = np.flatnonzero(upper >= np.where(over, best, np.inf) * (1 - 2e-12))
-    if len(index) > len(tops):
-        best = best.tolist()
+    tops = upper.argmax(axis=None if synchronize else 0)
+    tops = [int(tops)] if synchronize else (tops * joints + np.arange(joints)).tolist()
+    bound = upper.ravel()[tops].tolist()
+    over = [b > (1 + _LIMIT_TOLERANCE) ** 2 for b in bound]
+    exact = velocity.upper is velocity.lower and acceleration.upper is acceleration.lower
+    if exact or not any(over):
+        return np.full(joints, math.sqrt(bound[0])) if synchronize else np.sqrt(bound)
+    # Solved, the top segment gives a ratio that the maximum reaches; only segments whose upper
+    # bound reaches it too, less a relative 2e-12 for rounding, can hold the maximum, and those
+    # are solved as well, the largest bound first.
+    limits = [inverse_v.tolist(), inverse_a.tolist()]
+    best = [_raise_best(0.0, bounds, limits, i) if o else b for i, o, b in zip(tops, over, bound)]
+    reach = [b * (1 - 2e-12) if o else np.inf for o, b in zip(over, best)]
+    index = (upper >= (reach[0] if synchronize else np.array(reach))).ravel().nonzero()[0]
+    if len(index) > sum(over):  # more than the tops solved
         for i in index[np.argsort(-upper.ravel()[index], kind="stable")].tolist():
             if i not in tops:
                 best[i % len(best)] = _raise_best(best[i % len(best)], bounds, limits, i)
-        best = np.array(best)
-    return _per_joint(np.sqrt(np.where(over, best, bound)), v_max.shape)
+    return np.full(joints, math.sqrt(best[0])) if synchronize else np.sqrt(best)
 
 
 def _raise_best(best, bounds, inverse_limits, i):
@@ -624,9 +616,11 @@ def _raise_best(best, bounds, inverse_limits, i):
     into the flat (N-1, J)): of velocity and of acceleration, the one with the larger upper bound
     first, and the other only if its upper bound can still reach best."""
     joint = i % len(inverse_limits[0])
-    ratios = sorted((((quantity.upper.flat[i] * inverse[joint]) ** power, quantity, inverse[joint],
-                      power) for quantity, inverse, power in zip(bounds, inverse_limits, (2, 1))),
-                    key=lambda ratio: ratio[0], reverse=True)
+    (velocity, acceleration), (inverse_v, inverse_a) = bounds, inverse_limits
+    ratios = [((velocity.upper.flat[i] * inverse_v[joint]) ** 2, velocity, inverse_v[joint], 2),
+              (acceleration.upper.flat[i] * inverse_a[joint], acceleration, inverse_a[joint], 1)]
+    if ratios[1][0] > ratios[0][0]:
+        ratios.reverse()
     for upper, quantity, inverse, power in ratios:
         if upper < best * (1 - 2e-12):
             break
@@ -634,11 +628,6 @@ def _raise_best(best, bounds, inverse_limits, i):
         peak = quantity.upper.flat[i] if exact else quantity.solve(i)
         best = max(best, (peak * inverse) ** power)
     return best
-
-
-def _per_joint(value, shape):
-    """A value of each joint, or one for all of them, as an array of shape (J,)."""
-    return value if value.shape == shape else np.full(shape, value)
 
 
 def _first_largest(excess, segment, peak):
