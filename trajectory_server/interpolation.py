@@ -353,11 +353,13 @@ def _durations_from_limits(method, q, v_max, a_max, synchronize):
     if method == "linear":
         h = d / v_max
     elif method == "lspb":
+        # Triangular, 2 sqrt(d / a), up to d* = v^2 / a, where it reaches v; past d* it cruises
+        # at v for the rest: d / v + v / a = 2 sqrt(d* / a) + (d - d*) / v, so in one formula
+        # h = 2 sqrt(min(d, d*) / a) + max(d - d*, 0) / v.
         with np.errstate(invalid="ignore"):  # inf / inf for a joint with neither limit
-            coast = v_max / a_max  # the time to reach v_max
-        cruise = d >= v_max * coast
-        h = np.where(cruise, d / v_max + coast, 2.0 * np.sqrt(d / a_max))
-        h = np.where(d == 0, 0.0, h)  # it cruises there if v_max^2 / a_max rounds to 0
+            reach = v_max * v_max / a_max  # d*; fmin and fmax below skip its NaN
+        h = np.sqrt(np.fmin(d, reach) * (4.0 / a_max))
+        h += np.fmax(d - reach, 0.0) / v_max
     else:  # d = 0 gives h = 0 (the limits are positive)
         peak_v, peak_a = _REST_TO_REST_PEAKS[method]
         h = np.maximum(peak_v * d / v_max, np.sqrt(peak_a * d / a_max))

@@ -71,17 +71,20 @@ def blends(positions, durations, acceleration, start_velocity=None):
         acc = np.empty_like(q)
         tk = np.empty_like(q)
         # Rows [::n - 1] of the knots and [::n - 2] of the segments are the first and the last.
+        td_ends = td[::n - 2]
         excess = dq[::n - 2] * _FIRST_LAST_SIGNS  # q_2 - q_1, q_{n-1} - q_n
-        excess[0] -= v0 * td[0]  # what the first blend must add to coasting at v_0
-        np.multiply(np.sign(excess), a, out=acc[::n - 1])
-        tk[::n - 1] = _end_blend_time(td[::n - 2], excess, a)
-        velocities[0] = v0 + acc[0] * tk[0]
-        velocities[-1] = np.where(tk[-1] > 0, dq[-1] / (td[-1] - tk[-1] / 2), 0.0)
+        excess[0] -= v0 * td_ends[0]  # what the first blend must add to coasting at v_0
+        acc[::n - 1] = acc_ends = np.sign(excess) * a
+        tk[::n - 1] = tk_ends = _end_blend_time(td_ends, excess, a)
+        half_ends = tk_ends * 0.5
+        velocities[0] = v0 + acc_ends[0] * tk_ends[0]
+        velocities[-1] = np.where(tk_ends[1] > 0, dq[-1] / (td_ends[1] - half_ends[1]), 0.0)
         change = velocities[1:] - velocities[:-1]
         np.multiply(np.sign(change), a, out=acc[1:-1])
-        tk[1:-1] = np.where(change != 0, np.abs(change) / a, 0.0)  # (v_kl - v_jk) / a_k
-    linear = td - (tk[:-1] + tk[1:]) / 2
-    linear[::n - 2] -= tk[::n - 1] / 2
+        np.divide(np.abs(change), a, out=tk[1:-1])  # (v_kl - v_jk) / a_k: 0 where v_kl = v_jk
+    linear = td - (tk[:-1] + tk[1:]) * 0.5
+    first_last = linear[::n - 2]
+    np.subtract(first_last, half_ends, out=first_last)
     return Blends(accelerations=acc, blend_times=tk, velocities=velocities, linear_times=linear)
 
 
@@ -185,9 +188,10 @@ def midpoint_knots(positions, durations):
 
 def pieces(b, q0, v0):
     """The blends and linear parts in time order as pieces of constant acceleration, from q0 at
-    v0 (J,): breaks (J, 2N) and coefficients (2N-1, J, 3) p_k, v_k, a_k / 2 of each piece k,
-    summing v_(k+1) = v_k + a_k d_k and p_(k+1) = p_k + v_k d_k + a_k d_k^2 / 2 (a_k = 0 on the
-    linear parts, so the velocity changes in the blends only)."""
+    v0 (J,): breaks (J, 2N) and coefficients (2N-1, J, 3) p_k, v_k, a_k / 2 of each piece k.
+    Each blend starts at the slope before it (v0 for the first) and each linear part runs at its
+    slope v_jk (a blend's own end velocity, v_jk + a_k t_k, is the next slope up to rounding);
+    positions sum p_(k+1) = p_k + v_k d_k + a_k d_k^2 / 2, so they are continuous exactly."""
     n, j = b.blend_times.shape
     d = np.empty((2 * n - 1, j))  # durations; < 0 only by rounding (larger overlaps fail)
     np.maximum(b.blend_times, 0.0, out=d[0::2])
@@ -199,8 +203,7 @@ def pieces(b, q0, v0):
     a = np.where(b.blend_times > 0, b.accelerations, 0.0)
     np.multiply(0.5, a, out=half_a[0::2])
     v[0] = v0
-    np.add(v0, np.add.accumulate(a[:-1] * d[0:-1:2], axis=0), out=v[1::2])  # after each blend
-    v[2::2] = v[1::2]
+    v[1::2] = v[2::2] = b.velocities  # the slopes v_jk of the linear parts, after each blend
     np.add.accumulate((v * d + half_a * d * d)[:-1], axis=0, out=p[1:])
     p += q0
     return breaks, coeffs
