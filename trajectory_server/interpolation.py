@@ -607,9 +607,9 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
     reach = [b * (1 - 2e-12) if o else np.inf for o, b in zip(over, best)]
     index = (upper >= (reach[0] if synchronize else np.array(reach))).ravel().nonzero()[0]
     if len(index) > sum(over):  # more than the tops solved
-        for i in index[np.argsort(-upper.ravel()[index], kind="stable")].tolist():
-            if i not in tops:
-                best[i % len(best)] = _raise_best(best[i % len(best)], bounds, limits, i)
+        others = [i for i in index.tolist() if i not in tops]
+        for i in sorted(others, key=upper.ravel().__getitem__, reverse=True):
+            best[i % len(best)] = _raise_best(best[i % len(best)], bounds, limits, i)
     return np.full(joints, math.sqrt(best[0])) if synchronize else np.sqrt(best)
 
 
