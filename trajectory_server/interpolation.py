@@ -199,7 +199,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         if method != "lspb" and not pinned:
             # Peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch.
             scale = np.where(ok, 1.0, ratio if not synchronize else ratio.max())
-            candidate = candidate.stretched(scale)
+            # One stretch for all joints as a number: numpy broadcasts (J,) over (N-1, J) slowly.
+            candidate = candidate.stretched(scale[0] if synchronize else scale)
             break
         misfit = np.where(ok, misfit, scale)
         if misfit.max() >= _MAX_TIME_SCALE:
@@ -440,8 +441,9 @@ class _Polynomial:
             return _first_largest(peak / limit, segment, peak)
 
         def stretched(k):
-            """The same path in time stretched by k (J,): the unit form is the same in x = t/h
-            (so velocities / k, accelerations / k^2), knot times k t."""
+            """The same path in time stretched by k (J,), or by one number k for all joints:
+            the unit form is the same in x = t/h (so velocities / k, accelerations / k^2), knot
+            times k t."""
             return self._candidate(unit, h * k, knot_times * k, None if v is None else v / k,
                                    None if a is None else a / (k * k))
 

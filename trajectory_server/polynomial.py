@@ -297,8 +297,11 @@ def derivative_bounds(unit, h, lower=True):
     """
     d1, shape = len(unit), unit.shape[1:]
     b = unit.reshape(d1, -1)
-    inverse = np.empty(shape)
-    inverse[...] = 1.0 / h  # broadcast, by a copy
+    inverse = 1.0 / h
+    if inverse.shape != shape:  # broadcast once, by a copy
+        full = np.empty(shape)
+        full[...] = inverse
+        inverse = full
     inverse = inverse.reshape(-1)
     if d1 <= 4:
         velocity = b[1:] * (np.arange(1.0, d1)[:, None] * inverse)
