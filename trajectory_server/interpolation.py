@@ -198,7 +198,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
             _raise_limit(candidate, v_max, a_max)
         if method != "lspb" and not pinned:
             # Peaks shrink exactly as 1/k and 1/k^2: the ratio is the stretch.
-            scale = np.where(ok, 1.0, ratio if not synchronize else ratio.max())
+            scale = ratio if synchronize else np.where(ok, 1.0, ratio)  # one value if synchronized
             # One stretch for all joints as a number: numpy broadcasts (J,) over (N-1, J) slowly.
             candidate = candidate.stretched(scale[0] if synchronize else scale)
             break
@@ -260,11 +260,13 @@ def _time_steps(times, n):
     if t.shape != (n,):
         raise TrajectoryError(f"times: expected {n} values (one per knot), got shape {t.shape}",
                               field="times")
+    steps = t[1:] - t[:-1]
+    if t[0] == 0.0 and steps.min() > 0 and math.isfinite(t[-1]):  # rising from 0 to a finite end
+        return steps
     _check_finite(t, "times")
     if t[0] != 0.0:
         raise TrajectoryError(f"times: knot 0: must be 0 (the start), got {t[0]}", field="times",
                               index=0, value=float(t[0]))
-    steps = t[1:] - t[:-1]
     if not (steps > 0).all():
         i = int(np.argmax(steps <= 0)) + 1
         raise TrajectoryError(f"times: knot {i}: {t[i]} s is not after knot {i - 1} ({t[i - 1]} s);"
@@ -296,7 +298,7 @@ def _limit(value, j, field):
     if v.shape != (j,):
         raise TrajectoryError(f"{field}: expected one value or {j} (one per joint), got shape "
                               f"{v.shape}", field=field)
-    if not (v > 0).all():  # NaN fails too
+    if not v.min() > 0:  # NaN fails too
         k = int(np.argmax(~(v > 0)))
         raise TrajectoryError(f"{field}: joint {k}: {v[k]} must be positive (inf for unlimited)",
                               field=field, joint=k, value=float(v[k]))
