@@ -558,7 +558,7 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
         if not stretch_blends:
             candidate.raise_if_infeasible()
         return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
-    if np.isinf(v_max).all() and np.isinf(a_max).all():
+    if v_max.min() == np.inf and a_max.min() == np.inf:  # unlimited
         return np.zeros(len(v_max))
     return candidate.limit_ratio(v_max, a_max, synchronize)
 

@@ -319,7 +319,7 @@ def derivative_bounds(unit, h, lower=True):
         lower_a = (hull[rows_v:ends_a].max(axis=0) * inverse_squared).reshape(shape)
 
     def solver(order):
-        factors = [math.perm(k, order) for k in range(order, d1)]  # of b_k in P^(order)
+        factors = _derivative_factors(d1, order)
 
         def solve(i):
             """max |P'| / h (order 1) or |P''| / h^2 (order 2) of segment i, exactly."""
@@ -329,6 +329,13 @@ def derivative_bounds(unit, h, lower=True):
 
     return (PeakBounds(upper_v.reshape(shape), lower_v, solver(1)),
             PeakBounds(upper_a.reshape(shape), lower_a, solver(2)))
+
+
+@lru_cache(maxsize=None)
+def _derivative_factors(d1, order):
+    """k! / (k - order)! of b_k, k = order..D, in P^(order)(x) = sum_k k! / (k - order)! b_k
+    x^(k - order)."""
+    return tuple(math.perm(k, order) for k in range(order, d1))
 
 
 @lru_cache(maxsize=None)
