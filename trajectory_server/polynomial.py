@@ -145,17 +145,20 @@ def peak_abs(coeffs, h):
     return np.array([_peak_on_unit_interval(row) for row in b.T.tolist()]).reshape(shape)
 
 
+_TURNS = tuple(k * 2.0 * math.pi / 3.0 for k in range(3))  # the trigonometric form's angles
+
+
 def _peak_on_unit_interval(b):
     """max |p(x)| on [0, 1] of p(x) = sum_k b[k] x^k (a list): at x = 0, x = 1, or a real root
     of p' inside (`_real_roots`)."""
-    slope = [k * b[k] for k in range(1, len(b))]
     peak = max(abs(b[0]), abs(sum(b)))
-    for x in _real_roots(slope):
+    for x in _real_roots([k * b[k] for k in range(1, len(b))]):
         if 0.0 < x < 1.0:
             value = 0.0
             for coefficient in reversed(b):
                 value = value * x + coefficient
-            peak = max(peak, abs(value))
+            if abs(value) > peak:
+                peak = abs(value)
     return peak
 
 
@@ -183,24 +186,28 @@ def _real_roots(c):
             return ()
         q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))
         return (q / c2, c0 / q) if q != 0.0 else (0.0,)
-    b, c1, d = c[2] / c[3], c[1] / c[3], c[0] / c[3]
+    c0, c1, c2, c3 = c
+    b, c1, d = c2 / c3, c1 / c3, c0 / c3
     p = c1 - b * b / 3.0
     r = 2.0 * b * b * b / 27.0 - b * c1 / 3.0 + d
     disc = r * r / 4.0 + p * p * p / 27.0
+    shift = b / 3.0
     if disc < 0.0:
         m = 2.0 * math.sqrt(-p / 3.0)
         angle = math.acos(max(-1.0, min(1.0, 3.0 * r / (p * m)))) / 3.0
-        roots = [m * math.cos(angle - k * 2.0 * math.pi / 3.0) - b / 3.0 for k in range(3)]
+        roots = [m * math.cos(angle - turn) - shift for turn in _TURNS]
     else:
         root = math.sqrt(disc)
-        roots = [math.cbrt(-r / 2.0 + root) + math.cbrt(-r / 2.0 - root) - b / 3.0]
-    for i, x in enumerate(roots):
+        roots = [math.cbrt(-r / 2.0 + root) + math.cbrt(-r / 2.0 - root) - shift]
+    polished = []
+    for x in roots:
         slope = (3.0 * x + 2.0 * b) * x + c1
         if slope != 0.0:
             step = (((x + b) * x + c1) * x + d) / slope
             if math.isfinite(step):
-                roots[i] = x - step
-    return roots
+                x -= step
+        polished.append(x)
+    return polished
 
 
 def _unit_interval(coeffs, h):
