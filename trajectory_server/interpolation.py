@@ -598,7 +598,7 @@ def _peak_ratio(bounds, v_max, a_max, synchronize, known=None):
     joints = upper.shape[1]
     tops = upper.argmax(axis=None if synchronize else 0)
     tops = [int(tops)] if synchronize else (tops * joints + np.arange(joints)).tolist()
-    bound = upper.ravel()[tops].tolist()
+    bound = [upper.item(i) for i in tops]
     over = [b > (1 + _LIMIT_TOLERANCE) ** 2 for b in bound]
     exact = velocity.upper is velocity.lower and acceleration.upper is acceleration.lower
     if exact or not any(over):
