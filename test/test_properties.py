@@ -347,6 +347,38 @@ def test_largest_peaks_agrees_with_solving_every_segment(degree, seed):
     np.testing.assert_array_equal(segment, exact.argmax(axis=0))
 
 
+@pytest.mark.parametrize("degree", (1, 3, 5))
+@pytest.mark.parametrize("seed", range(6))
+def test_derivative_bounds_hold_the_exact_peaks(degree, seed):
+    """derivative_bounds of segments in unit form (p = sum_k b_k x^k, x = t/h) against the exact
+    peaks of |v| and |a| of the same segments' time coefficients b_k / h^k (`peak_abs`): equal
+    for linear and cubic segments, around them for quintics (lower <= peak <= upper), whose
+    solve(i) gives the peak itself; segments include a vertex inside, one at an end, and none."""
+    from trajectory_server.polynomial import derivative, derivative_bounds, peak_abs
+    rng = np.random.default_rng(seed)
+    unit = rng.normal(size=(degree + 1, 30, 3)) * rng.uniform(0.01, 10, size=(1, 30, 3))
+    if degree >= 3:
+        unit[3, :5] = 0.0          # P'' constant: no vertex of P' inside
+        unit[2:, 5] = 0.0          # a straight line
+    h = rng.uniform(0.05, 3.0, size=(30, 1 if seed % 2 else 3))  # shared by the joints, or not
+    coeffs = np.moveaxis(unit, 0, -1) / np.broadcast_to(h, (30, 3))[..., None] ** np.arange(degree + 1)
+    velocity = derivative(coeffs)
+    exact_v, exact_a = peak_abs(velocity, h), peak_abs(derivative(velocity), h)
+    bounds_v, bounds_a = derivative_bounds(unit, h)
+    for bounds, exact in ((bounds_v, exact_v), (bounds_a, exact_a)):
+        if degree <= 3:
+            np.testing.assert_allclose(bounds.upper, exact, rtol=1e-12, atol=1e-300)
+            np.testing.assert_allclose(bounds.lower, exact, rtol=1e-12, atol=1e-300)
+        else:
+            assert np.all(bounds.upper >= exact * (1 - 1e-12))
+            assert np.all(bounds.lower <= exact * (1 + 1e-12))
+            solved = np.array([bounds.solve(i) for i in range(exact.size)]).reshape(exact.shape)
+            np.testing.assert_allclose(solved, exact, rtol=1e-12)
+    upper_only = derivative_bounds(unit, h, lower=False)
+    for bounds, quantity in zip(upper_only, (bounds_v, bounds_a)):
+        np.testing.assert_array_equal(bounds.upper, quantity.upper)
+
+
 def test_on_limit_reject_names_the_first_of_equal_peaks():
     """Segments with the same exact peak: the first segment, then the first joint, is named."""
     q = np.array([[0.0, 0.0], [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0]])

@@ -298,7 +298,7 @@ def derivative_bounds(unit, h, lower=True):
     velocity is P'(x) / h with P'(x) = sum_k k b_k x^(k-1), the acceleration P''(x) / h^2.
 
     Up to cubic segments both are exact: velocity at the ends and the vertex, acceleration at
-    the ends. Higher degrees are bounded by the Bernstein coefficients of P' and P'' on
+    the ends (cubics: the four end values in one product). Higher degrees are bounded by the Bernstein coefficients of P' and P'' on
     HULL_PIECES pieces, all in one product (`_derivative_hull_matrix`); lower=False leaves
     their lower bounds out (None).
     """
@@ -310,7 +310,23 @@ def derivative_bounds(unit, h, lower=True):
         full[...] = inverse
         inverse = full
     inverse = inverse.reshape(-1)
-    if d1 <= 4:
+    if d1 == 4:  # P' at its ends and its vertex, P'' at its ends: exact, in few passes
+        ends = _CUBIC_ENDS @ b[1:]  # P'(0), P'(1), P''(0), P''(1)
+        v0, _, a0, a1 = ends
+        slope_change = a0 - a1  # -P''' (a constant)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            x = np.fmin(np.fmax(a0 / slope_change, 0.0), 1.0)  # P''(x) = 0; fmax: NaN -> 0
+        vertex = np.abs(v0 + x * (a0 - 0.5 * x * slope_change))  # P'(x), Taylor from x = 0
+        np.abs(ends, out=ends)
+        velocity = np.maximum(ends[0], ends[1])
+        np.maximum(velocity, vertex, out=velocity)
+        velocity *= inverse
+        acceleration = np.maximum(ends[2], ends[3])
+        acceleration *= inverse * inverse
+        velocity, acceleration = velocity.reshape(shape), acceleration.reshape(shape)
+        return (PeakBounds(velocity, velocity, velocity.ravel().__getitem__),
+                PeakBounds(acceleration, acceleration, acceleration.ravel().__getitem__))
+    if d1 < 4:
         velocity = b[1:] * (np.arange(1.0, d1)[:, None] * inverse)
         acceleration = velocity[1:] * (np.arange(1.0, d1 - 1)[:, None] * inverse)
         return _unit_peak_bounds(velocity, shape), _unit_peak_bounds(acceleration, shape)
@@ -336,6 +352,12 @@ def derivative_bounds(unit, h, lower=True):
 
     return (PeakBounds(upper_v.reshape(shape), lower_v, solver(1)),
             PeakBounds(upper_a.reshape(shape), lower_a, solver(2)))
+
+
+_CUBIC_ENDS = np.array([[1.0, 0.0, 0.0],   # unit-form b_1..b_3 @ it: P'(0) = b_1,
+                        [1.0, 2.0, 3.0],   # P'(1) = b_1 + 2 b_2 + 3 b_3,
+                        [0.0, 2.0, 0.0],   # P''(0) = 2 b_2,
+                        [0.0, 2.0, 6.0]])  # P''(1) = 2 b_2 + 6 b_3
 
 
 @lru_cache(maxsize=None)
