@@ -186,8 +186,7 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     def fits(scale):
         candidate = build(durations * scale, scale)
         ratio = _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize)
-        ok = ratio <= 1 + _LIMIT_TOLERANCE
-        return candidate, ratio, (np.full(j, ok.all()) if synchronize else ok)
+        return candidate, ratio, ratio <= 1 + _LIMIT_TOLERANCE  # all alike if synchronize
 
     scale, misfit = np.ones(j), np.zeros(j)  # misfit: the largest scale known not to fit
     for _ in range(_MAX_STRETCH_ITERATIONS):
@@ -392,7 +391,7 @@ class _Candidate:
         self.knot_positions = knot_positions
         self.knot_times = knot_times
         self.worst = worst  # (0 velocity or 1 acceleration, limit (J,)) -> segment, joint, peak
-        self.limit_ratio = limit_ratio                # (v_max, a_max, synchronize) -> (J,)
+        self.limit_ratio = limit_ratio  # (v_max, a_max, synchronize) -> (J,), all alike if sync.
         self.make_polynomial = make_polynomial
         self.blend_stretch = blend_stretch            # LSPB: (segments, J) > 1: misfit; or None
         self.raise_if_infeasible = raise_if_infeasible  # LSPB: names the misfit blend
@@ -513,7 +512,8 @@ class _LSPB:
             return _first_largest(excess[segment, joints], segment, peak[segment, joints])
 
         return _Candidate(q, _knot_times(h), worst,
-                          lambda v_max, a_max, _: np.abs(b.velocities).max(axis=0) / v_max,
+                          lambda v_max, a_max, synchronize: _alike(
+                              np.abs(b.velocities).max(axis=0) / v_max, synchronize),
                           make_polynomial, stretch,
                           lambda: lspb.raise_if_infeasible(b, q, h, blend, must_contain))
 
@@ -546,7 +546,8 @@ def _knot_times(durations):
 # --- limits ----------------------------------------------------------------------------------------
 
 def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
-    """Per joint: the stretch of time that would bring its peaks to the limits (<= 1: it fits).
+    """Per joint: the stretch of time that would bring its peaks to the limits (<= 1: it fits);
+    if synchronize, the largest of all for every joint.
 
     For the polynomial methods, peaks scale as 1/k (velocity) and 1/k^2 (acceleration); LSPB keeps
     its blend acceleration (checked against the limit up front), so only velocity and the fit of
@@ -557,10 +558,16 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     if blend_stretch is not None and (blend_stretch > 1 + _LIMIT_TOLERANCE).any():
         if not stretch_blends:
             candidate.raise_if_infeasible()
-        return np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
+        return _alike(np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0),
+                      synchronize)
     if v_max.min() == np.inf and a_max.min() == np.inf:  # unlimited
         return np.zeros(len(v_max))
     return candidate.limit_ratio(v_max, a_max, synchronize)
+
+
+def _alike(ratio, synchronize):
+    """Ratios per joint (J,), or if synchronize their largest for every joint."""
+    return np.full(len(ratio), ratio.max()) if synchronize else ratio
 
 
 def _rest_to_rest_peaks(q, v, a, h):
