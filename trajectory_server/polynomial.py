@@ -70,13 +70,14 @@ def time_coefficients(unit, h, v0=None, acc0=None):
     inverse = 1.0 / h
     power = inverse  # 1/h^k, by repeated products (faster than numpy's pow)
     for k in range(1, len(unit)):
-        np.multiply(unit[k], power, out=planes[k])
+        if k == 1 and v0 is not None:
+            planes[1] = v0
+        elif k == 2 and acc0 is not None:
+            np.multiply(acc0, 0.5, out=planes[2])
+        else:
+            np.multiply(unit[k], power, out=planes[k])
         if k + 1 < len(unit):
             power = power * inverse
-    if v0 is not None:
-        planes[1] = v0
-    if acc0 is not None:
-        np.multiply(acc0, 0.5, out=planes[2])
     return planes.transpose(1, 2, 0)  # a view: the planes stay contiguous
 
 
