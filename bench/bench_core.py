@@ -1,7 +1,7 @@
 """Benchmark of the numerical core: plan and sample 7 joints x 100 waypoints with each method,
 against scipy's CubicSpline on the same input in the same run.
 
-    .venv/bin/python bench/bench_core.py [--repeat 30]
+    .venv/bin/python bench/bench_core.py [--repeat 60]
 
 Reports median microseconds, each timed in alternating rounds with its CubicSpline reference so
 that the ratio holds on a loaded machine. Targets (issue 2): planning in no more time than
@@ -30,7 +30,7 @@ def paired_us(function, reference, repeat):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=30)
+    parser.add_argument("--repeat", type=int, default=60)
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     q = np.cumsum(rng.normal(scale=0.3, size=(KNOTS, JOINTS)), axis=0)   # radians

@@ -180,7 +180,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
 
     build = _LSPB(q, blend, pass_through, via_velocities, v_start) if method == "lspb" else \
         _Polynomial(method, q, v_knots, a_knots, via_velocities, v_start if moving else None,
-                    a_start if accelerating else None, rest_to_rest_ties=times is None)
+                    a_start if accelerating else None, rest_to_rest_ties=times is None,
+                    shared_times=synchronize)
     stretch_blends = times is None or (blend_acceleration is None and on_limit == "scale")
 
     def fits(scale):
@@ -402,7 +403,7 @@ class _Polynomial:
     """linear, cubic, spline and quintic: one polynomial per segment."""
 
     def __init__(self, method, q, v_knots, a_knots, via_velocities, v_start, a_start,
-                 rest_to_rest_ties):
+                 rest_to_rest_ties, shared_times):
         self.method, self.q, self.v_knots, self.a_knots = method, q, v_knots, a_knots
         self.via_velocities = via_velocities
         # None from rest; else they replace the first knot's values where they are not 0
@@ -410,6 +411,8 @@ class _Polynomial:
         # Times from the limits: the rest-to-rest segments that set them reach their limits
         # exactly, a tie that `_peak_ratio` would solve segment by segment.
         self.rest_to_rest_ties = rest_to_rest_ties
+        # Synchronized: every joint passes each knot at the same time (one row of breaks).
+        self.shared_times = shared_times
 
     def __call__(self, h, scale):
         q, method, known = self.q, self.method, None
@@ -451,7 +454,8 @@ class _Polynomial:
         def make_polynomial():
             coeffs = time_coefficients(unit, h, None if v is None else v[:-1],
                                        None if a is None else a[:-1])
-            return PiecewisePolynomial(knot_times.T, coeffs, self.q[-1])
+            breaks = knot_times[:, 0] if self.shared_times else knot_times.T
+            return PiecewisePolynomial(breaks, coeffs, self.q[-1])
 
         return _Candidate(self.q, knot_times, worst,
                           lambda *limits: _peak_ratio(derivative_bounds(unit, h, lower=False),
