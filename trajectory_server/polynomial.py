@@ -376,9 +376,8 @@ def _derivative_hull_matrix(d1):
     P'' ends, P' and P'') that end each group."""
     rows, ends = [], []
     for order in (1, 2):
-        derivative = np.zeros((d1 - order, d1))  # P^(order) = sum_k k!/(k - order)! b_k x^(k-order)
-        for k in range(order, d1):
-            derivative[k - order, k] = math.perm(k, order)
+        derivative = np.zeros((d1 - order, d1))  # P^(order) from b_0..b_D
+        derivative[:, order:] = np.diag(_derivative_factors(d1, order))
         start = sum(len(r) for r in rows)
         rows.append(_hull_matrix(d1 - 1 - order).T @ derivative)
         ends += [start + HULL_PIECES + 1, start + len(rows[-1])]
