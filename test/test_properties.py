@@ -361,7 +361,8 @@ def test_derivative_bounds_hold_the_exact_peaks(degree, seed):
         unit[3, :5] = 0.0          # P'' constant: no vertex of P' inside
         unit[2:, 5] = 0.0          # a straight line
     h = rng.uniform(0.05, 3.0, size=(30, 1 if seed % 2 else 3))  # shared by the joints, or not
-    coeffs = np.moveaxis(unit, 0, -1) / np.broadcast_to(h, (30, 3))[..., None] ** np.arange(degree + 1)
+    powers = np.broadcast_to(h, (30, 3))[..., None] ** np.arange(degree + 1)  # h^k
+    coeffs = np.moveaxis(unit, 0, -1) / powers
     velocity = derivative(coeffs)
     exact_v, exact_a = peak_abs(velocity, h), peak_abs(derivative(velocity), h)
     bounds_v, bounds_a = derivative_bounds(unit, h)

@@ -299,9 +299,9 @@ def derivative_bounds(unit, h, lower=True):
     velocity is P'(x) / h with P'(x) = sum_k k b_k x^(k-1), the acceleration P''(x) / h^2.
 
     Up to cubic segments both are exact: velocity at the ends and the vertex, acceleration at
-    the ends (cubics: the four end values in one product). Higher degrees are bounded by the Bernstein coefficients of P' and P'' on
-    HULL_PIECES pieces, all in one product (`_derivative_hull_matrix`); lower=False leaves
-    their lower bounds out (None).
+    the ends (cubics: the four end values in one product). Higher degrees are bounded by the
+    Bernstein coefficients of P' and P'' on HULL_PIECES pieces, all in one product
+    (`_derivative_hull_matrix`); lower=False leaves their lower bounds out (None).
     """
     d1, shape = len(unit), unit.shape[1:]
     b = unit.reshape(d1, -1)
