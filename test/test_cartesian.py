@@ -11,7 +11,8 @@ import pinocchio
 import pytest
 
 from trajectory_server.cartesian import CartesianSettings, plan_cartesian_goal, tip_pose
-from trajectory_server.motion import GoalRejected, Limits
+from trajectory_server.errors import GoalRejected
+from trajectory_server.limits import Limits
 from trajectory_server.robot import load_robot, robot_urdf_directory
 
 PERIOD = 0.01  # s, the node's default 100 Hz

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from trajectory_server.interpolation import plan
-from trajectory_server.motion import (GoalRejected, JointGoal, Limits, Motion, Settings,
-                                      plan_joint_goal)
+from trajectory_server.errors import GoalRejected
+from trajectory_server.limits import Limits
+from trajectory_server.motion import JointGoal, Motion, Settings, plan_joint_goal
 from trajectory_server.polynomial import value_bounds
 
 NAMES = ["a", "b"]

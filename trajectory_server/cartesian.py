@@ -83,10 +83,10 @@ import eigenpy
 import numpy as np
 import pinocchio
 
-from .errors import TrajectoryError
+from .errors import GoalRejected, TrajectoryError
 from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan
 from .lspb import PSEUDO_VIA_FRACTION, blends
-from .motion import GoalRejected, Limits
+from .limits import Limits
 from .polynomial import PiecewisePolynomial, hermite_segments, time_coefficients
 
 __all__ = ["CartesianSettings", "CartesianTrajectory", "plan_cartesian_goal", "tip_pose",

@@ -1,4 +1,47 @@
-"""The one exception type of the numerical core."""
+"""The exceptions of the numerical core and the one table of rejection reasons.
+
+Every goal the node refuses carries one of the codes in `REASONS` as its `reason` (on ~/status,
+in the log, and in a FollowJointTrajectory result's error_string); the README's list is tested
+against this table. No ROS imports.
+"""
+
+REASONS = {
+    # the message's shape and values
+    "no_points": "the goal has no points (or poses)",
+    "empty_joint_names": "joint_names is empty",
+    "unknown_joint": "a joint name the node does not drive",
+    "duplicate_joint": "a joint named twice",
+    "positions_length": "a point's positions do not match joint_names",
+    "velocities_length": "a point's velocities do not match joint_names, or only some points have them",
+    "accelerations_length": "a point's accelerations do not match joint_names, or only some points have them",
+    "not_finite": "a NaN or infinite number",
+    "invalid_input": "a field the node cannot use (named in detail)",
+    "negative_time": "a time_from_start below 0",
+    "time_not_increasing": "times that do not increase strictly",
+    "too_many_points": "more points than max_points",
+    "ends_in_past": "header.stamp + time_from_start is already past",
+    "start_mismatch": "a first point at time 0 that is not the current state within goal_position_tolerance",
+    # the robot's limits
+    "position_limit": "a knot, or the trajectory between knots, outside the joint position limits",
+    "velocity_limit": "a velocity above max_velocity (on_limit: reject, or a given knot velocity)",
+    "acceleration_limit": "an acceleration above max_acceleration (on_limit: reject, or a given knot acceleration)",
+    "infeasible_blend": "LSPB blends that do not fit the given times at the blend acceleration",
+    "missing_limit": "times from the limits without a velocity or acceleration limit",
+    "too_long": "a plan longer than max_duration (or more IK samples than it allows)",
+    "nonzero_end_velocity": "a last point with a non-zero velocity or acceleration",
+    "start_state": "no plan starts from the moving state within the limits (the node brakes first)",
+    # Cartesian goals
+    "unknown_frame": "a tip or base frame that is not in the robot model",
+    "frame_not_fixed": "a base frame that moves with the joints",
+    "quaternion_not_unit": "an orientation quaternion whose norm is not 1",
+    "unreachable": "a pose the IK cannot reach within its tolerances",
+    "singularity": "a path through a singular configuration (below singularity_threshold)",
+    "joint_jump": "a joint change above max_joint_step between samples",
+    # the node
+    "busy": "the stream moved on before the plan was ready, again and again",
+    "internal": "a fault of the node's own while planning (a bug: please report it)",
+}
+"""reason code -> what it means. `internal` is never the answer to input a user can send."""
 
 
 class TrajectoryError(ValueError):
@@ -6,8 +49,8 @@ class TrajectoryError(ValueError):
 
     The message names the field, the knot or segment index, the joint and the value that failed.
     The same facts are kept as attributes so that the node can report them on its status topic:
-    ``reason`` (a short code such as ``"velocity_limit"``), ``field``, ``index``, ``joint``,
-    ``value`` and ``limit`` (``None`` where they do not apply).
+    ``reason`` (a code of `REASONS`, such as ``"velocity_limit"``), ``field``, ``index``,
+    ``joint``, ``value`` and ``limit`` (``None`` where they do not apply).
     """
 
     def __init__(self, message, *, reason="invalid_input", field=None, index=None,
@@ -19,3 +62,13 @@ class TrajectoryError(ValueError):
         self.joint = joint
         self.value = value
         self.limit = limit
+
+
+class GoalRejected(Exception):
+    """A goal that cannot be executed: `reason` is a code of `REASONS`, `detail` names the
+    field, index, joint, value and limit."""
+
+    def __init__(self, reason, detail):
+        super().__init__(detail)
+        self.reason = reason
+        self.detail = detail

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import TrajectoryError
+from .errors import GoalRejected, TrajectoryError
 from .interpolation import plan, stop
 
 
@@ -54,15 +54,6 @@ class Motion:
 
 
 @dataclass(frozen=True)
-class Limits:
-    """Effective per-joint limits (J,): position in rad, velocity rad/s, acceleration rad/s^2."""
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-
-
-@dataclass(frozen=True)
 class Settings:
     """How goals are planned (the node's planning parameters)."""
     interpolator: str = "quintic"
@@ -82,16 +73,6 @@ class JointGoal:
     times: list                          # per point, seconds
     velocities: list = field(default=None)      # per point, sequences (may be empty)
     accelerations: list = field(default=None)
-
-
-class GoalRejected(Exception):
-    """A goal that cannot be executed: `reason` is a short code, `detail` names the field, index,
-    joint, value and limit."""
-
-    def __init__(self, reason, detail):
-        super().__init__(detail)
-        self.reason = reason
-        self.detail = detail
 
 
 def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, sample_period):

@@ -35,8 +35,10 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from .interpolation import METHODS
 from .cartesian import CartesianSettings
-from .motion import (GoalRejected, JointGoal, Limits, Motion, Settings, brake_motion,
-                     plan_cartesian_motion, plan_joint_goal)
+from .errors import GoalRejected
+from .limits import Limits
+from .motion import (JointGoal, Motion, Settings, brake_motion, plan_cartesian_motion,
+                     plan_joint_goal)
 from .robot import load_robot
 from .stream import TickLoop, stream_clock
 

@@ -1,0 +1,14 @@
+"""The robot's effective joint limits, as motion and cartesian planning take them. No ROS."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Effective per-joint limits (J,): position in rad, velocity rad/s, acceleration rad/s^2."""
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
