@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -39,8 +40,20 @@ def start_server(name="trajectory_server", *, new_session=False, **parameters):
     for key, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         args += ["-p", f"{key}:={text}"]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=new_session)
+    # The output goes to a file, not a pipe: a pipe nobody reads fills up (64 KiB) and then
+    # blocks the node in its logger.
+    log = tempfile.TemporaryFile("w+")
+    process = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=new_session)
+    process.log = log
+    return process
+
+
+def server_output(process):
+    """What the node printed so far."""
+    process.log.flush()
+    process.log.seek(0)
+    return process.log.read()
 
 
 def stop_server(process):
@@ -52,7 +65,7 @@ def stop_server(process):
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
-    return process.stdout.read()
+    return server_output(process)
 
 
 class Harness:

@@ -9,12 +9,15 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
+from .messages import key_values
+
 FINAL_EVENTS = ("succeeded", "rejected", "preempted", "canceled", "aborted")
+QUEUE_DEPTH = 5000  # as the node's goal and status queues: a burst of goals loses no status
 
 
 def status_values(status):
     """DiagnosticStatus -> dict of its values, with `message` and `level` added."""
-    values = {kv.key: kv.value for kv in status.values}
+    values = key_values(status)
     values.update(message=status.message, level=int.from_bytes(status.level, "little")
                   if isinstance(status.level, bytes) else int(status.level))
     return values
@@ -26,7 +29,7 @@ class GoalClient:
     def __init__(self, node, server="/trajectory_server"):
         self.node = node
         self.server = server.rstrip("/")
-        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self._goals = node.create_publisher(JointTrajectory, f"{self.server}/joint_trajectory",
                                             qos)
         self._lines = node.create_publisher(MultiDOFJointTrajectory,

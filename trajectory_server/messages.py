@@ -174,3 +174,41 @@ def _show(value):
 
 def _error(path, problem):
     return ValueError(f"{path}: {problem}" if path else problem)
+
+
+# --- time fields: integer nanoseconds and seconds <-> builtin_interfaces Time and Duration ---
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_ns(stamp):
+    """A Time (or Duration) message -> integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def time_message(ns):
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def duration_message(seconds):
+    """Seconds -> builtin_interfaces/Duration, rounded to the nanosecond."""
+    from builtin_interfaces.msg import Duration
+    ns = round(seconds * 1e9)
+    return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def duration_seconds(duration, field):
+    """A Duration message -> seconds. A nanosec of 1e9 or more is not a normalised Duration
+    (rclpy's own Duration refuses it): GoalRejected invalid_input, naming `field`."""
+    if duration.nanosec >= NS_PER_S:
+        from .errors import GoalRejected
+        raise GoalRejected("invalid_input", f"{field}.nanosec: {duration.nanosec} is not below "
+                                            f"{NS_PER_S} (carry whole seconds in sec)")
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def key_values(status):
+    """A DiagnosticStatus's key-value pairs as a dict."""
+    return {kv.key: kv.value for kv in status.values}

@@ -10,6 +10,8 @@ Units: radians, seconds; every stamp is on the node's ROS clock (the system cloc
 advanced by the monotonic clock: see stream.stream_clock).
 """
 
+import collections
+import functools
 import gc
 import itertools
 import math
@@ -19,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
@@ -34,6 +35,7 @@ from geometry_msgs.msg import PoseStamped
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJointTrajectory
 
 from .interpolation import METHODS
+from .messages import duration_message, duration_seconds, stamp_ns, time_message
 from .cartesian import CartesianSettings
 from .errors import GoalRejected
 from .limits import Limits
@@ -50,6 +52,13 @@ MIN_PLAN_MARGIN, MAX_PLAN_MARGIN = 0.0005, 0.05
 1.5 times the last planning time, within these bounds (twice it after a plan that came too late
 for its tick)."""
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+QUEUE_DEPTH = 5000
+"""Depth of the goal subscriptions and of ~/status: a burst of 1,000 goals (and their 2,000
+statuses) is taken whole, none lost."""
+WORKER_STOP_TIMEOUT = 0.5  # s: at shutdown, how long a plan under way may take to finish
+GOAL_TOPICS = ((JointTrajectory, "~/joint_trajectory"),
+               (MultiDOFJointTrajectory, "~/cartesian_trajectory"),
+               (PoseStamped, "~/pose_goal"))
 
 # name: (default, description). None: empty, filled in from the robot at start-up.
 PARAMETERS = {
@@ -106,9 +115,32 @@ NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initi
 class GoalInfo:
     goal_id: int
     client_tag: str
-    end: float          # seconds from the stream epoch
     interpolator: str
-    final: bool = False  # its final status (succeeded, preempted, canceled) has been sent
+    end: float = math.inf  # seconds from the stream epoch
+    final: bool = False    # its final event (succeeded, preempted, ...) is decided; under the lock
+
+
+@dataclass(frozen=True)
+class CartesianGoal:
+    """A Cartesian goal as the planner takes it: poses (xyz m, quaternion xyzw) in base_frame,
+    times in seconds (None: from the limits), the tip frame (empty: tip_frame)."""
+    frame: str
+    base_frame: str
+    poses: list
+    times: list
+
+
+@dataclass(frozen=True)
+class GoalRequest:
+    """A goal as the planning worker takes it: the message, and the parameters in force when it
+    arrived (they apply to the next goal)."""
+    info: GoalInfo
+    stamp_ns: int          # header.stamp in ns; 0: start now
+    message: object        # JointTrajectory, MultiDOFJointTrajectory or PoseStamped
+    settings: Settings
+    limits: Limits
+    cartesian: CartesianSettings
+    tip_frame: str         # of Cartesian goals that name none
 
 
 @dataclass
@@ -120,8 +152,10 @@ class Pending:
 
 
 class TrajectoryServer(Node):
-    """See the module docstring. Goals are planned in the executor thread; the stream runs in a
-    TickLoop thread; the two share the motion under a lock."""
+    """See the module docstring. Three threads share the motion under a lock: the executor takes
+    messages, service and parameter calls and publishes every status; a planning worker plans
+    the goals in order; the stream (a TickLoop) sends one setpoint per tick and only marks the
+    goal events it brings, for the executor to publish."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -145,26 +179,26 @@ class TrajectoryServer(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._lock = threading.Lock()
+        self._period = 1.0 / self.rate_hz
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        deep = QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._setpoints = self.create_publisher(JointState, "~/joint_setpoints", reliable)
-        self._status = self.create_publisher(DiagnosticStatus, "~/status", reliable)
+        self._status = self.create_publisher(DiagnosticStatus, "~/status", deep)
         self._planned = self.create_publisher(JointTrajectory, "~/planned_trajectory", latched)
-        goals = self.create_subscription(JointTrajectory, "~/joint_trajectory",
-                                         self._on_joint_goal, reliable)
-        lines = self.create_subscription(MultiDOFJointTrajectory, "~/cartesian_trajectory",
-                                         self._on_cartesian_goal, reliable)
-        poses = self.create_subscription(PoseStamped, "~/pose_goal", self._on_pose_goal,
-                                         reliable)
-        self._goal_topic = goals.topic_name
-        self._cartesian_topics = {MultiDOFJointTrajectory: lines.topic_name,
-                                  PoseStamped: poses.topic_name}
+        goal_topics = []
+        for msg_type, name in GOAL_TOPICS:
+            topic = self.resolve_topic_name(name)
+            goal_topics.append(self.create_subscription(
+                msg_type, name, functools.partial(self._on_goal, topic=topic), deep))
         self._robot_index = np.array(index)
         self._recording_state = "off"
+        self._events = []  # (kind, payload) marked by any thread, published by the executor
+        self._events_ready = self.create_guard_condition(self._publish_events)
         self._recorder = self._start_recording(
-            [(self._setpoints, reliable), (self._status, reliable), (self._planned, latched),
-             (goals, reliable), (lines, reliable), (poses, reliable)], initial)
+            [(self._setpoints, reliable), (self._status, deep), (self._planned, latched)]
+            + [(subscription, deep) for subscription in goal_topics], initial)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
         self._motion = Motion(np.array(initial, dtype=float))
@@ -173,6 +207,9 @@ class TrajectoryServer(Node):
         self._last_tick = -1
         self._goal_ids = itertools.count(1)
         self._plan_margin = MIN_PLAN_MARGIN  # seconds from now to the first tick a plan may use
+        self._work = collections.deque()  # GoalRequests for the worker; None: stop
+        self._work_ready = threading.Condition(self._lock)
+        self._planning_goal = None  # the GoalInfo the worker plans now
         self._warm_up()
         # What start-up made (modules, the robot model, rclpy's entities) lives as long as the
         # node: kept out of the garbage collector's sight, a full collection takes tens of
@@ -185,6 +222,9 @@ class TrajectoryServer(Node):
         self._loop = TickLoop(self.rate_hz, self._now_ns, self._on_tick, priority=priority)
         self._epoch_ns = self._loop.epoch_ns
         self._loop.start()
+        self._worker = threading.Thread(target=self._plan_goals, name="trajectory_server-planner",
+                                        daemon=True)
+        self._worker.start()
         text = (f"streaming {j} joints of {self.robot.name} at {self.rate_hz:g} Hz on "
                 f"{self.resolve_topic_name('~/joint_setpoints')} (setpoint thread: "
                 f"{self._loop.scheduling}); goals on "
@@ -202,7 +242,7 @@ class TrajectoryServer(Node):
             goal = JointGoal(self.joint_names[:1], [[float(self._motion.hold_positions[0])
                                                      + 1e-3]], [0.0])
             plan_joint_goal(goal, self.joint_names, self._motion, 0.0, limits,
-                            Settings(interpolator=method), 1.0 / self.rate_hz)
+                            Settings(interpolator=method), self._period)
 
     # --- parameters ----------------------------------------------------------------------------
 
@@ -330,9 +370,13 @@ class TrajectoryServer(Node):
         """ROS clock nanoseconds -> seconds since the stream epoch."""
         return (ns - self._epoch_ns) / 1e9
 
-    def _stamp(self, seconds):
-        ns = self._epoch_ns + round(seconds * 1e9)
-        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    def _cartesian_settings(self, settings):
+        """The Cartesian planning parameters in force."""
+        value = self.get_parameter
+        return CartesianSettings(
+            interpolator=settings.interpolator, pass_through=settings.pass_through,
+            on_limit=settings.on_limit,
+            **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
 
     # --- the stream ----------------------------------------------------------------------------
 
@@ -348,40 +392,43 @@ class TrajectoryServer(Node):
             self._loop.stop()
 
     def _tick(self, k, deadline_ns):
-        """The setpoint for tick k, and the goal events it brings (switch, preemption, end)."""
+        """The setpoint for tick k. The goal events it brings (switch, preemption, end) are only
+        marked here, for the executor to publish: the stream thread never waits on a status."""
         t = self._seconds(deadline_ns)
-        preempted, finished = [], None
+        marked = False
         with self._lock:
             while self._pending and t >= self._pending[0].start:
                 switch = self._pending.pop(0)
-                if self._active is not None and not self._active.final:
-                    preempted.append((self._active, switch.goal))
+                if self._active is not None:
+                    marked |= self._mark_final(
+                        self._active, "preempted", WARN,
+                        f"replaced by goal {switch.goal.goal_id}" if switch.goal
+                        else "replaced by a brake")
                 self._motion, self._active = switch.motion, switch.goal
             q, qd, _ = self._motion.sample(t)
             self._last_tick = k
             if self._active is not None and t >= self._active.end:
-                finished, self._active = self._active, None
+                marked |= self._mark_final(self._active, "succeeded", OK, "goal reached")
+                self._active = None
         msg = JointState(name=self.joint_names, position=q.tolist(), velocity=qd.tolist())
-        msg.header.stamp = Time(sec=deadline_ns // 1_000_000_000,
-                                nanosec=deadline_ns % 1_000_000_000)
+        msg.header.stamp = time_message(deadline_ns)
         self._publish(self._setpoints, msg)
-        for old, new in preempted:
-            self._final("preempted", old, WARN, f"replaced by goal {new.goal_id}" if new
-                        else "replaced by a brake")
-        if finished is not None:
-            self._final("succeeded", finished, OK, "goal reached")
+        if marked:
+            self._events_ready.trigger()
 
-    def _install(self, build, earliest_ns, goal):
-        """Plan with `build(start, motion)` from the first tick at or after earliest_ns that the
-        stream has not reached yet, continuing what the stream will be running then, and switch
-        to the result on that tick. Returns the Pending installed and the goals of the pending
-        motions it drops (those that would have started later).
+    def _install(self, request, goal, earliest_ns):
+        """Plan `goal` (None: a brake to rest) from the first tick at or after earliest_ns that
+        the stream has not reached yet, continuing what the stream will be running then, and
+        switch to the result on that tick; the goals of the pending motions it drops (those that
+        would have started later) are preempted. Returns the Pending installed, or None if the
+        goal was canceled while it was planned.
 
         If nothing is left to run from that tick on (the arm is at rest), the plan does not
         depend on when it starts: it is made for that tick, then moved to the first tick the
         stream has not reached once it is ready. Otherwise it starts from the state a planning
         margin ahead (1.5 times the last planning time), and is made again if the stream got
-        there first."""
+        there first, or if another plan (a cancel's brake) was installed meanwhile."""
+        info = request.info if request else None
         for _ in range(8):
             with self._lock:
                 now = self._now_ns()
@@ -391,23 +438,45 @@ class TrajectoryServer(Node):
                     k, start, base = self._free_tick(
                         max(earliest_ns, now + round(self._plan_margin * 1e9)))
             began = self._now_ns()
-            motion = build(start, base)
+            motion = self._build(request, goal, start, base)
             spent = (self._now_ns() - began) / 1e9
             with self._lock:
+                if info is not None and info.final:
+                    return None
                 if at_rest:
                     moved_k, moved_start, moved_base = self._free_tick(
                         max(earliest_ns, self._now_ns()))
                     if moved_base is base:
                         k, start, motion = moved_k, moved_start, motion.moved(start, moved_start)
-                if self._last_tick < k:
-                    dropped = [p.goal for p in self._pending if p.start > start and p.goal]
-                    pending = Pending(start, motion, goal)
-                    self._pending = [p for p in self._pending if p.start <= start] + [pending]
+                if self._last_tick < k and self._free_tick(self._loop.deadline_ns(k))[2] is base:
+                    pending = Pending(start, motion, info)
+                    self._install_locked(pending)
                     self._plan_margin = min(max(MIN_PLAN_MARGIN, 0.5 * self._plan_margin,
                                                 1.5 * spent), MAX_PLAN_MARGIN)
-                    return pending, dropped
+                    return pending
             self._plan_margin = min(max(self._plan_margin, 2 * spent), MAX_PLAN_MARGIN)
         raise GoalRejected("busy", "the stream moved on before the plan was ready, 8 times")
+
+    def _install_locked(self, pending):
+        """Put `pending` in the queue of motions, dropping those after it; mark the events.
+        Under the lock."""
+        info = pending.goal
+        for dropped in self._pending:
+            if dropped.start > pending.start and dropped.goal is not None:
+                self._mark_final(dropped.goal, "preempted", WARN,
+                                 f"replaced by goal {info.goal_id} before it started" if info
+                                 else "replaced by a brake before it started")
+        self._pending = [p for p in self._pending if p.start <= pending.start] + [pending]
+        if info is None:
+            return
+        info.end = pending.motion.end
+        trajectory = pending.motion.parts[-1].trajectory
+        duration = info.end - pending.start
+        self._mark(info, "accepted", OK, f"{info.interpolator} over {duration:.3f} s"
+                   + (f" (time stretched x{trajectory.time_scale:.4g} to fit the limits)"
+                      if trajectory.time_scale > 1 else ""),
+                   duration=f"{duration:.9g}", time_scale=f"{trajectory.time_scale:.9g}",
+                   start=f"{pending.start + self._epoch_ns / 1e9:.9f}")
 
     def _free_tick(self, t_ns):
         """(k, start, base): the first tick at or after t_ns that the stream has not reached,
@@ -417,14 +486,118 @@ class TrajectoryServer(Node):
         earlier = [p for p in self._pending if p.start <= start]
         return k, start, earlier[-1].motion if earlier else self._motion
 
+    def _build(self, request, goal, start, base):
+        """The Motion that carries out `goal` (a JointGoal, a CartesianGoal, or None: brake to
+        rest) from `start` (seconds), continuing `base`. Raises GoalRejected."""
+        if goal is None:
+            return brake_motion(base, start, self._planning()[1])
+        if isinstance(goal, JointGoal):
+            return plan_joint_goal(goal, self.joint_names, base, start, request.limits,
+                                   request.settings, self._period)
+        return plan_cartesian_motion(
+            self.robot, self._robot_index, base, start, goal.poses, goal.times,
+            goal.frame or request.tip_frame, goal.base_frame, request.limits,
+            request.cartesian, self._period)
+
     # --- goals ---------------------------------------------------------------------------------
 
-    def _record(self, msg, message_info, topic=None):
+    def _record(self, msg, message_info, topic):
         """Record a received goal with its receive and source times."""
         if self._recorder is not None:
-            self._recorder.write(topic or self._cartesian_topics[type(msg)], msg,
-                                 message_info["received_timestamp"],
+            self._recorder.write(topic, msg, message_info["received_timestamp"],
                                  message_info["source_timestamp"])
+
+    def _on_goal(self, msg, message_info, topic):
+        """A goal message (any of the three topics): number it and queue it for the planning
+        worker, with the parameters in force now. Cheap, so that a storm of goals is taken as
+        fast as it comes; the worker answers every one."""
+        self._record(msg, message_info, topic)
+        settings, limits = self._planning()
+        info = GoalInfo(next(self._goal_ids), msg.header.frame_id, settings.interpolator)
+        request = GoalRequest(info, stamp_ns(msg.header.stamp), msg, settings, limits,
+                              self._cartesian_settings(settings),
+                              self.get_parameter("tip_frame").value)
+        with self._work_ready:
+            self._work.append(request)
+            self._work_ready.notify()
+
+    def _plan_goals(self):
+        """The planning worker: plan and install the queued goals in order, and answer each.
+        A goal with a newer goal behind it that starts now is not planned: it would be replaced
+        at once (preempted, "superseded before planning")."""
+        while True:
+            with self._work_ready:
+                while not self._work:
+                    self._work_ready.wait()
+                request = self._work.popleft()
+                if request is None:
+                    return
+                newer = next((r for r in self._work if r is not None and r.stamp_ns == 0), None)
+                self._planning_goal = request.info
+            if newer is not None:
+                with self._lock:
+                    self._mark_final(request.info, "preempted", WARN,
+                                     f"superseded before planning by goal {newer.info.goal_id}")
+            elif not request.info.final:  # not canceled while it waited
+                self._plan(request)
+            self._planning_goal = None
+            self._events_ready.trigger()
+
+    def _plan(self, request):
+        """Plan one goal and install it, or mark it rejected."""
+        try:
+            goal = self._goal(request)
+            self._reject_past(request.stamp_ns, goal.times)
+            pending = self._install(request, goal, request.stamp_ns)
+        except GoalRejected as rejection:
+            with self._lock:
+                self._mark_final(request.info, "rejected", ERROR, rejection.detail,
+                                 reason=rejection.reason, detail=rejection.detail)
+            return
+        except Exception as error:  # a fault of ours: answer, say so, keep the node running
+            detail = f"{type(error).__name__}: {error}"
+            with self._lock:
+                self._mark_final(request.info, "rejected", ERROR, f"internal error: {detail}",
+                                 reason="internal", detail=detail)
+            return
+        if pending is not None:
+            plan = self._plan_message(pending)
+            with self._lock:
+                self._events.append(("plan", plan))
+
+    def _goal(self, request):
+        """The message as the planner takes it (seconds, radians): a JointGoal or a
+        CartesianGoal. Raises GoalRejected for what the message itself gets wrong."""
+        msg = request.message
+        if isinstance(msg, PoseStamped):
+            p, o = msg.pose.position, msg.pose.orientation
+            return CartesianGoal("", _base_frame(msg.header), [((p.x, p.y, p.z),
+                                                                (o.x, o.y, o.z, o.w))], None)
+        times = [duration_seconds(p.time_from_start, f"points[{i}].time_from_start")
+                 for i, p in enumerate(msg.points)]
+        if isinstance(msg, JointTrajectory):
+            return JointGoal(list(msg.joint_names), [p.positions for p in msg.points], times,
+                             [p.velocities for p in msg.points],
+                             [p.accelerations for p in msg.points])
+        if len(msg.joint_names) > 1:
+            raise GoalRejected("invalid_input", f"joint_names: one frame per goal, got "
+                                                f"{list(msg.joint_names)}")
+        for i, point in enumerate(msg.points):
+            if len(point.transforms) != 1:
+                raise GoalRejected("invalid_input", f"points[{i}].transforms: one transform per "
+                                                    f"point (one frame per goal), got "
+                                                    f"{len(point.transforms)}")
+            if point.velocities or point.accelerations:
+                raise GoalRejected("invalid_input", f"points[{i}]: velocities and accelerations "
+                                                    f"(twists) are not supported yet; give poses "
+                                                    f"and times only")
+        if not msg.points:
+            raise GoalRejected("no_points", "points is empty")
+        poses = [((t.translation.x, t.translation.y, t.translation.z),
+                  (t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w))
+                 for point in msg.points for t in point.transforms]
+        return CartesianGoal(msg.joint_names[0] if msg.joint_names else "",
+                             _base_frame(msg.header), poses, times if any(times) else None)
 
     def _reject_past(self, stamp_ns, times):
         now = self._now_ns()
@@ -433,129 +606,47 @@ class TrajectoryServer(Node):
                                                f"{(now - stamp_ns) / 1e9 - max(times):.3f} s in "
                                                f"the past")
 
-    def _on_joint_goal(self, msg, message_info):
-        self._record(msg, message_info, self._goal_topic)
-
-        def prepare():
-            settings, limits = self._planning()
-            goal = JointGoal(list(msg.joint_names), [list(p.positions) for p in msg.points],
-                             [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
-                              for p in msg.points],
-                             [list(p.velocities) for p in msg.points],
-                             [list(p.accelerations) for p in msg.points])
-            return goal.times, lambda start, motion: plan_joint_goal(
-                goal, self.joint_names, motion, start, limits, settings, 1.0 / self.rate_hz)
-
-        self._submit(msg.header, prepare)
-
-    def _submit(self, header, prepare):
-        """Number a goal, plan and install it, and report it: `prepare()` checks the message
-        and returns (times, build) for `_install`, or raises GoalRejected."""
-        info = GoalInfo(next(self._goal_ids), header.frame_id, math.inf,
-                        self.get_parameter("interpolator").value)
-        stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-        try:
-            times, build = prepare()
-            self._reject_past(stamp_ns, times)
-            pending, dropped = self._install(build, stamp_ns, info)
-        except GoalRejected as rejection:
-            info.final = True
-            self._report("rejected", info, ERROR, rejection.detail, reason=rejection.reason,
-                         detail=rejection.detail)
-            return
-        self._accepted(info, pending, dropped)
-
-    def _accepted(self, info, pending, dropped):
-        """Statuses and the plan, once a goal is installed."""
-        info.end = pending.motion.end
-        for old in dropped:
-            self._final("preempted", old, WARN, f"replaced by goal {info.goal_id} before it "
-                                                f"started")
-        trajectory = pending.motion.parts[-1].trajectory
-        duration = info.end - pending.start
-        self._report("accepted", info, OK, f"{info.interpolator} over {duration:.3f} s"
-                     + (f" (time stretched x{trajectory.time_scale:.4g} to fit the limits)"
-                        if trajectory.time_scale > 1 else ""),
-                     duration=f"{duration:.9g}",
-                     time_scale=f"{trajectory.time_scale:.9g}",
-                     start=f"{pending.start + self._epoch_ns / 1e9:.9f}")
-        self._publish_plan(pending)
-
-    def _on_cartesian_goal(self, msg, message_info):
-        """MultiDOFJointTrajectory: joint_names[0] the tip frame (empty: tip_frame), one
-        transform per point (metres, quaternion xyzw), header.frame_id the frame they are in."""
-        self._record(msg, message_info)
-        rejection = None
-        if len(msg.joint_names) > 1:
-            rejection = ("invalid_input", f"joint_names: one frame per goal, got "
-                                          f"{list(msg.joint_names)}")
-        for i, point in enumerate(msg.points):
-            if rejection is None and len(point.transforms) != 1:
-                rejection = ("invalid_input", f"points[{i}].transforms: one transform per point "
-                                              f"(one frame per goal), got {len(point.transforms)}")
-            if rejection is None and (point.velocities or point.accelerations):
-                rejection = ("invalid_input", f"points[{i}]: velocities and accelerations "
-                                              f"(twists) are not supported yet; give poses and "
-                                              f"times only")
-        poses = [((t.translation.x, t.translation.y, t.translation.z),
-                  (t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w))
-                 for point in msg.points for t in point.transforms[:1]]
-        times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
-        frame = msg.joint_names[0] if msg.joint_names else ""
-        self._cartesian(msg.header, frame, poses, times, rejection)
-
-    def _on_pose_goal(self, msg, message_info):
-        """PoseStamped: one pose, reached on a straight line, timed from the limits."""
-        self._record(msg, message_info)
-        p, o = msg.pose.position, msg.pose.orientation
-        self._cartesian(msg.header, "", [((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))], [0.0], None)
-
-    def _cartesian(self, header, frame, poses, times, rejection):
-        """A Cartesian goal: header.frame_id is the frame the poses are in; a '#' and what follows
-        is a client tag, not part of the frame name (so `send --pose` can follow its goal)."""
-        base_frame = header.frame_id.split("#", 1)[0]
-
-        def prepare():
-            if rejection is not None:
-                raise GoalRejected(*rejection)
-            if not poses:
-                raise GoalRejected("no_points", "points is empty")
-            settings, limits = self._planning()
-            value = self.get_parameter
-            cartesian = CartesianSettings(
-                interpolator=settings.interpolator, pass_through=settings.pass_through,
-                on_limit=settings.on_limit,
-                **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
-            tip = frame or value("tip_frame").value or ""
-            return times, lambda start, motion: plan_cartesian_motion(
-                self.robot, self._robot_index, motion, start, poses,
-                times if any(times) else None, tip, base_frame, limits, cartesian,
-                1.0 / self.rate_hz)
-
-        self._submit(header, prepare)
-
     def _on_cancel(self, request, response):
+        """Cancel every goal that runs, waits to start, or waits to be planned, and brake."""
         with self._lock:
-            goals = [g for g in [self._active] + [p.goal for p in self._pending]
-                     if g is not None and not g.final]
+            queued = [r.info for r in self._work if r is not None]
+            goals = [g for g in [self._active, self._planning_goal]
+                     + [p.goal for p in self._pending] + queued if g is not None and not g.final]
+            for goal in goals:
+                self._mark_final(goal, "canceled", WARN, "canceled: braking to rest")
+        self._events_ready.trigger()
         if not goals:
             response.success, response.message = False, "no goal is running"
             return response
-        for goal in goals:
-            self._final("canceled", goal, WARN, "canceled: braking to rest")
-        _, limits = self._planning()
-        self._install(lambda start, motion: brake_motion(motion, start, limits), 0, None)
+        self._install(None, None, 0)
         response.success = True
         response.message = f"canceled goal {', '.join(str(g.goal_id) for g in goals)}"
         return response
 
     # --- reporting -----------------------------------------------------------------------------
 
-    def _final(self, event, goal, level, message):
-        """The one final status of a goal."""
-        if not goal.final:
-            goal.final = True
-            self._report(event, goal, level, message)
+    def _mark(self, goal, event, level, message, **values):
+        """Queue a goal event for the executor to publish (goal None: an event of the node's).
+        Under the lock; the caller triggers _events_ready."""
+        self._events.append(("status", (event, goal, level, message, values)))
+
+    def _mark_final(self, goal, event, level, message, **values):
+        """Mark the one final event of a goal; False if it had one already. Under the lock."""
+        if goal.final:
+            return False
+        goal.final = True
+        self._mark(goal, event, level, message, **values)
+        return True
+
+    def _publish_events(self):
+        """The executor's side: publish the statuses and plans the other threads marked."""
+        with self._lock:
+            events, self._events = self._events, []
+        for kind, payload in events:
+            if kind == "plan":
+                self._publish(self._planned, payload)
+            else:
+                self._report(*payload)
 
     def _publish_status(self, level, message, values):
         """One ~/status message with these key-value pairs."""
@@ -564,7 +655,7 @@ class TrajectoryServer(Node):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         self._publish(self._status, status)
 
-    def _report(self, event, goal, level, message, **values):
+    def _report(self, event, goal, level, message, values):
         """A goal event (goal None: an event of the node's) on ~/status and in the log."""
         keys = {"event": event, "goal_id": str(goal.goal_id) if goal else "",
                 "client_tag": goal.client_tag if goal else "",
@@ -582,31 +673,36 @@ class TrajectoryServer(Node):
     def _publish_state(self):
         with self._lock:
             active = self._active or next((p.goal for p in self._pending if p.goal), None)
+            recording = self._recording_state
         values = {"event": "state", "goal_id": str(active.goal_id) if active else "",
                   "client_tag": active.client_tag if active else "",
                   "state": "executing" if active else "idle",
                   "missed_ticks": str(self._loop.missed), "sent_ticks": str(self._loop.sent),
-                  "scheduling": self._loop.scheduling, "recording": self._recording_state}
+                  "scheduling": self._loop.scheduling, "recording": recording}
         self._publish_status(OK, values["state"], values)
 
-    def _publish_plan(self, pending):
+    def _plan_message(self, pending):
         """The plan's knots (positions, velocities, accelerations, times) from its start state."""
         knot_times = {0.0}
         for part in pending.motion.parts:
             offset = part.start - pending.start
             knot_times.update(offset + np.unique(part.trajectory.knot_times))
         msg = JointTrajectory(joint_names=self.joint_names)
-        msg.header.stamp = self._stamp(pending.start)
+        msg.header.stamp = time_message(self._epoch_ns + round(pending.start * 1e9))
         for t in sorted(knot_times):
             q, qd, qdd = pending.motion.sample(pending.start + t)
-            ns = round(t * 1e9)
             msg.points.append(JointTrajectoryPoint(
                 positions=q.tolist(), velocities=qd.tolist(), accelerations=qdd.tolist(),
-                time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
-        self._publish(self._planned, msg)
+                time_from_start=duration_message(t)))
+        return msg
 
     def shutdown(self):
+        """Stop the stream, the planning worker and the recording; bounded whatever their state."""
         self._loop.stop()
+        with self._work_ready:
+            self._work.appendleft(None)
+            self._work_ready.notify()
+        self._worker.join(timeout=WORKER_STOP_TIMEOUT)
         if self._recorder is not None:
             self._recorder.close()
             self.get_logger().info(f"recorded to {self._recorder.path}")
@@ -637,8 +733,9 @@ class TrajectoryServer(Node):
         an event, and in every `state` status from then on."""
         with self._lock:
             self._recording_state = f"failed: {error}"
-        self._report("recording_failed", None, ERROR, f"recording stopped: {error}",
-                     detail=str(error))
+            self._mark(None, "recording_failed", ERROR, f"recording stopped: {error}",
+                       detail=str(error))
+        self._events_ready.trigger()
 
     def _publish(self, publisher, msg):
         """Publish, and record what was published: serialized once, for both."""
@@ -649,6 +746,12 @@ class TrajectoryServer(Node):
         publisher.publish(data)
         now = self._now_ns()
         self._recorder.write(publisher.topic_name, data, now, now)
+
+
+def _base_frame(header):
+    """The frame a Cartesian goal's poses are in: header.frame_id up to a '#' (what follows is
+    a client tag, so that `send --pose` can follow its goal)."""
+    return header.frame_id.split("#", 1)[0]
 
 
 def main(args=None):
