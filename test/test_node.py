@@ -196,7 +196,6 @@ def test_a_storm_of_goals_stays_continuous(harness):
 
 
 BAD_GOALS = [
-    ("no_points", dict(joints=[J1], positions=[])),
     ("positions_length", dict(joints=[J1, J2], positions=[[0.1]])),
     ("velocities_length", dict(joints=[J1], positions=[[0.1]], times=[1.0],
                                velocities=[[0.0, 0.0]])),

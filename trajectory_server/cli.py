@@ -62,7 +62,13 @@ def main(argv=None):
                            "point is the start): plan it with every interpolator side by side")
     plot.add_argument("--robot", default="panda",
                       help="whose joint limits --compare uses (default panda)")
+    commands.add_parser("sim-robot", help="a simulated controller: follows a node's setpoints "
+                        "with a lag and publishes /joint_states; see sim-robot --help",
+                        add_help=False).add_argument("arguments", nargs=argparse.REMAINDER)
     args, extra = parser.parse_known_args(argv)
+    if args.command == "sim-robot":
+        from .sim_robot import main as sim_robot_main
+        return sim_robot_main(argv[1:])
     if extra and args.command != "check":
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "check":

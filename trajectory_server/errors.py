@@ -37,7 +37,12 @@ REASONS = {
     "unreachable": "a pose the IK cannot reach within its tolerances",
     "singularity": "a path through a singular configuration (below singularity_threshold)",
     "joint_jump": "a joint change above max_joint_step between samples",
-    # the node
+    # the node and the robot
+    "partial_joints": "a goal that leaves joints out while allow_partial_joints_goal is false",
+    "no_state": "robot feedback is on and no measured joint state has arrived yet",
+    "tracking_error": "(aborted) the measured position fell behind the setpoint by more than max_tracking_error",
+    "path_tolerance": "(aborted) a FollowJointTrajectory goal's path_tolerance was violated",
+    "goal_tolerance": "(aborted) the goal_tolerance did not hold within goal_time_tolerance of the end",
     "busy": "the stream moved on before the plan was ready, again and again",
     "internal": "a fault of the node's own while planning (a bug: please report it)",
 }

@@ -11,6 +11,7 @@ advanced by the monotonic clock: see stream.stream_clock).
 """
 
 import collections
+import dataclasses
 import functools
 import gc
 import itertools
@@ -37,6 +38,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 from .interpolation import METHODS
 from .messages import duration_message, duration_seconds, stamp_ns, time_message
 from .cartesian import CartesianSettings
+from .client import FINAL_EVENTS
 from .errors import GoalRejected
 from .limits import Limits
 from .motion import (JointGoal, Motion, Settings, brake_motion, plan_cartesian_motion,
@@ -82,7 +84,7 @@ PARAMETERS = {
     "synchronize": (True, "all joints start and stop together"),
     "initial_positions": (None, "start-up positions in rad (default: the robot's home pose); "
                                 "fixed at start-up"),
-    "goal_position_tolerance": (1e-3, "rad: how far a first point at time 0 may be from the "
+    "goal_position_tolerance": (0.01, "rad: how far a first point at time 0 may be from the "
                                       "current setpoint"),
     "max_points": (10_000, "most points a goal may have"),
     "tip_frame": ("", "end-effector frame of Cartesian goals (default: the robot's, e.g. "
@@ -100,15 +102,30 @@ PARAMETERS = {
     "record": (False, "record every topic of the node to MCAP; fixed at start-up"),
     "record_path": ("", "MCAP file or folder (default runs/trajectory_server_<UTC time>.mcap); "
                         "fixed at start-up"),
+    "allow_partial_joints_goal": (True, "goals may name some of the joints (the others hold)"),
+    "joint_states_topic": ("", "measured joint states (e.g. /joint_states); empty: no robot "
+                               "feedback; fixed at start-up"),
+    "joint_states_timeout": (10.0, "s to wait at start-up for the measured state before "
+                                   "warning; goals are refused (no_state) until it arrives"),
+    "max_tracking_error": ([0.0], "rad, one value or per joint: a running goal is aborted and "
+                                  "the joints brake when the measured position is farther "
+                                  "from the setpoint; 0: off"),
+    "action_monitor_rate": (20.0, "Hz, FollowJointTrajectory feedback and tolerance checks"),
+    "state_publish_rate": (50.0, "Hz, ~/controller_state"),
+    "goal_time_tolerance": (1.0, "s after a FollowJointTrajectory goal's end to be within its "
+                                 "goal_tolerance, when the goal gives none"),
 }
 FIXED = ("robot", "joint_names", "rate_hz", "thread_priority", "initial_positions", "record",
-         "record_path")
+         "record_path", "joint_states_topic", "joint_states_timeout", "action_monitor_rate",
+         "state_publish_rate")
 CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
                      "max_angular_acceleration", "ik_position_tolerance",
                      "ik_orientation_tolerance", "singularity_threshold", "max_joint_step")
-NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling",
-           "goal_position_tolerance") + CARTESIAN_NUMBERS
-NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initial_positions")
+NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling", "goal_position_tolerance",
+           "joint_states_timeout", "action_monitor_rate", "state_publish_rate",
+           "goal_time_tolerance") + CARTESIAN_NUMBERS
+NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initial_positions",
+                "max_tracking_error")
 
 
 @dataclass
@@ -118,6 +135,8 @@ class GoalInfo:
     interpolator: str
     end: float = math.inf  # seconds from the stream epoch
     final: bool = False    # its final event (succeeded, preempted, ...) is decided; under the lock
+    action: object = None  # the action goal it carries out (action.ActionGoal), told of its end
+    settles: bool = False  # at its end the action decides (goal tolerance), not the stream
 
 
 @dataclass(frozen=True)
@@ -141,6 +160,7 @@ class GoalRequest:
     limits: Limits
     cartesian: CartesianSettings
     tip_frame: str         # of Cartesian goals that name none
+    allow_partial: bool    # joint goals may name some of the joints
 
 
 @dataclass
@@ -201,7 +221,11 @@ class TrajectoryServer(Node):
             + [(subscription, deep) for subscription in goal_topics], initial)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
-        self._motion = Motion(np.array(initial, dtype=float))
+        self.feedback_topic = self.get_parameter("joint_states_topic").value
+        self.measured = None  # (q, qd) (J,) each, from feedback_topic; qd NaN where not sent
+        self._motion = None if self.feedback_topic else Motion(np.array(initial, dtype=float))
+        self.no_state = f"no measured joint state on {self.feedback_topic} yet"
+        self._settling = []  # action goals past their plan's end, awaiting their goal tolerance
         self._pending = []  # Pending motions in start order; each continues the one before
         self._active = None
         self._last_tick = -1
@@ -210,7 +234,10 @@ class TrajectoryServer(Node):
         self._work = collections.deque()  # GoalRequests for the worker; None: stop
         self._work_ready = threading.Condition(self._lock)
         self._planning_goal = None  # the GoalInfo the worker plans now
-        self._warm_up()
+        self._warm_up(initial)
+        self._controller = self._controller_interfaces()
+        if self.feedback_topic:
+            self._start_feedback()
         # What start-up made (modules, the robot model, rclpy's entities) lives as long as the
         # node: kept out of the garbage collector's sight, a full collection takes tens of
         # microseconds instead of ~20 ms holding the GIL, so it cannot stall the stream.
@@ -234,15 +261,87 @@ class TrajectoryServer(Node):
         else:
             self.get_logger().info(text)
 
-    def _warm_up(self):
+    def _warm_up(self, initial):
         """Plan once with every interpolator, so that the first goal does not pay for first use
         (imports, caches) in its latency."""
         _, limits = self._planning()
+        motion = Motion(np.array(initial, dtype=float))
         for method in METHODS:
-            goal = JointGoal(self.joint_names[:1], [[float(self._motion.hold_positions[0])
-                                                     + 1e-3]], [0.0])
-            plan_joint_goal(goal, self.joint_names, self._motion, 0.0, limits,
+            goal = JointGoal(self.joint_names[:1], [[float(initial[0]) + 1e-3]], [0.0])
+            plan_joint_goal(goal, self.joint_names, motion, 0.0, limits,
                             Settings(interpolator=method), self._period)
+
+    def _controller_interfaces(self):
+        """The FollowJointTrajectory action, ~/controller_state and ~/query_state, where
+        control_msgs can be imported (a ROS install, or the set-up's build)."""
+        from . import control
+        if control.MISSING:
+            self.get_logger().warning(f"no ~/follow_joint_trajectory, ~/controller_state or "
+                                      f"~/query_state: {control.MISSING}")
+            return None
+        from .action import ControllerInterfaces
+        return ControllerInterfaces(self, control)
+
+    def _start_feedback(self):
+        """Robot feedback: the measured state from joint_states_topic. The stream starts from
+        the first complete one; until then goals are refused (no_state)."""
+        self._feedback_index = {name: k for k, name in enumerate(self.joint_names)}
+        self._measuring = np.full((2, len(self.joint_names)), np.nan)
+        self.create_subscription(JointState, self.feedback_topic, self._on_joint_states,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        timeout = self.get_parameter("joint_states_timeout").value
+        self._feedback_timer = self.create_timer(timeout, self._feedback_late)
+
+    def _feedback_late(self):
+        self._feedback_timer.cancel()
+        if self.measured is None:
+            self.get_logger().warning(f"{self.no_state} after "
+                                      f"{self.get_parameter('joint_states_timeout').value:g} s: "
+                                      f"goals are refused (no_state) until it arrives")
+
+    def _on_joint_states(self, msg):
+        """A measured state: every joint's position (and velocity where sent) is kept; the
+        first complete one starts the stream; then the tracking error and the action's
+        tolerances are checked."""
+        for i, name in enumerate(msg.name):
+            k = self._feedback_index.get(name)
+            if k is None:
+                continue
+            if i < len(msg.position) and math.isfinite(msg.position[i]):
+                self._measuring[0, k] = msg.position[i]
+            if i < len(msg.velocity) and math.isfinite(msg.velocity[i]):
+                self._measuring[1, k] = msg.velocity[i]
+        if np.isnan(self._measuring[0]).any():
+            return
+        self.measured = (self._measuring[0].copy(), self._measuring[1].copy())
+        with self._lock:
+            starting = self._motion is None
+            if starting:
+                self._motion = Motion(self.measured[0].copy())
+        if starting:
+            self.get_logger().info(f"streaming from the measured state on {self.feedback_topic}")
+        self._check_tracking()
+        if self._controller is not None:
+            self._controller.on_measured()
+
+    def _check_tracking(self):
+        """Abort the running goal and brake when the measured position is farther from the
+        setpoint than max_tracking_error (0: off)."""
+        limit = np.broadcast_to(np.array(self.get_parameter("max_tracking_error").value,
+                                         dtype=float), (len(self.joint_names),))
+        with self._lock:
+            active = self._active
+        if active is None or not limit.any():
+            return
+        desired = self.state_at(self._now_ns())
+        error = np.abs(self.measured[0] - desired[0])
+        over = (limit > 0) & (error > limit)
+        if over.any():
+            k = int(np.argmax(over))
+            detail = (f"joint {self.joint_names[k]} is {error[k]:.6g} rad from its setpoint, "
+                      f"more than max_tracking_error {limit[k]:g} rad: braking")
+            self.stop_goal(active, "aborted", ERROR, detail, reason="tracking_error",
+                           detail=detail)
 
     # --- parameters ----------------------------------------------------------------------------
 
@@ -306,7 +405,10 @@ class TrajectoryServer(Node):
                 return f"{value} is not in (0, 1]"
             if name == "rate_hz" and not 0 < value <= 10_000:
                 return f"{value} Hz is not in (0, 10000]"
-            if name in ("goal_position_tolerance", "singularity_threshold") and value < 0:
+            if name in ("action_monitor_rate", "state_publish_rate") and not 0 < value <= 1000:
+                return f"{value} Hz is not in (0, 1000]"
+            if name in ("goal_position_tolerance", "singularity_threshold",
+                        "joint_states_timeout", "goal_time_tolerance") and value < 0:
                 return f"{value} is negative"
             if name in CARTESIAN_NUMBERS and name != "singularity_threshold" and value <= 0:
                 return f"{value} must be positive"
@@ -317,11 +419,14 @@ class TrajectoryServer(Node):
             values = list(value)
             if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
                 return f"expected numbers, got {values!r}"
-            allowed = (1, j) if name == "blend_acceleration" else (j,)
+            allowed = (1, j) if name in ("blend_acceleration", "max_tracking_error") else (j,)
             if len(values) not in allowed:
                 return f"{len(values)} values; expected {' or '.join(map(str, allowed))} " \
                        f"(joints {', '.join(self.joint_names)})"
-            if name != "initial_positions" and not all(v > 0 for v in values):
+            if name == "max_tracking_error" and not all(0 <= v < math.inf for v in values):
+                return f"values must be finite and >= 0 (0: off), got {values}"
+            if name not in ("initial_positions", "max_tracking_error") and \
+                    not all(v > 0 for v in values):
                 return f"values must be positive (inf for unlimited), got {values}"
             if not all(math.isfinite(v) for v in values) and name == "initial_positions":
                 return f"values must be finite, got {values}"
@@ -378,6 +483,49 @@ class TrajectoryServer(Node):
             on_limit=settings.on_limit,
             **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
 
+    # --- the state, for the controller interfaces -------------------------------------------
+
+    def now_ns(self):
+        """The node's ROS clock, integer ns (the stream's clock)."""
+        return self._now_ns()
+
+    def seconds(self, ns):
+        """ROS clock nanoseconds -> seconds since the stream epoch."""
+        return self._seconds(ns)
+
+    def state_at(self, t_ns):
+        """(q, qd, qdd), each (J,), that the stream sends at t_ns; None before a measured state
+        has arrived (robot feedback)."""
+        t = self._seconds(t_ns)
+        with self._lock:
+            if self._motion is None:
+                return None
+            earlier = [p for p in self._pending if p.start <= t]
+            motion = earlier[-1].motion if earlier else self._motion
+        return motion.sample(t)
+
+    def actual_state(self, desired):
+        """The measured (q, qd, qdd) where known (robot feedback), the setpoint `desired`
+        elsewhere: accelerations are never measured, velocities only when the robot sends
+        them."""
+        measured = self.measured
+        if measured is None:
+            return desired
+        q, qd = measured
+        return q, np.where(np.isnan(qd), desired[1], qd), desired[2]
+
+    def is_running(self, info):
+        with self._lock:
+            return info is self._active
+
+    def is_settling(self, info):
+        with self._lock:
+            return info in self._settling
+
+    def publish(self, publisher, msg):
+        """Publish (and record) from the executor."""
+        self._publish(publisher, msg)
+
     # --- the stream ----------------------------------------------------------------------------
 
     def _on_tick(self, k, deadline_ns):
@@ -397,6 +545,9 @@ class TrajectoryServer(Node):
         t = self._seconds(deadline_ns)
         marked = False
         with self._lock:
+            if self._motion is None:  # no measured state yet: nothing to command
+                self._last_tick = k
+                return
             while self._pending and t >= self._pending[0].start:
                 switch = self._pending.pop(0)
                 if self._active is not None:
@@ -408,7 +559,11 @@ class TrajectoryServer(Node):
             q, qd, _ = self._motion.sample(t)
             self._last_tick = k
             if self._active is not None and t >= self._active.end:
-                marked |= self._mark_final(self._active, "succeeded", OK, "goal reached")
+                if self._active.settles:
+                    self._settling.append(self._active)
+                    marked = True
+                else:
+                    marked |= self._mark_final(self._active, "succeeded", OK, "goal reached")
                 self._active = None
         msg = JointState(name=self.joint_names, position=q.tolist(), velocity=qd.tolist())
         msg.header.stamp = time_message(deadline_ns)
@@ -467,6 +622,10 @@ class TrajectoryServer(Node):
                                  f"replaced by goal {info.goal_id} before it started" if info
                                  else "replaced by a brake before it started")
         self._pending = [p for p in self._pending if p.start <= pending.start] + [pending]
+        for settling in self._settling:
+            self._mark_final(settling, "preempted", WARN,
+                             f"replaced by goal {info.goal_id}" if info else "replaced by a brake")
+        self._settling.clear()
         if info is None:
             return
         info.end = pending.motion.end
@@ -490,7 +649,7 @@ class TrajectoryServer(Node):
         """The Motion that carries out `goal` (a JointGoal, a CartesianGoal, or None: brake to
         rest) from `start` (seconds), continuing `base`. Raises GoalRejected."""
         if goal is None:
-            return brake_motion(base, start, self._planning()[1])
+            return brake_motion(base, start, request.limits if request else self._planning()[1])
         if isinstance(goal, JointGoal):
             return plan_joint_goal(goal, self.joint_names, base, start, request.limits,
                                    request.settings, self._period)
@@ -508,18 +667,33 @@ class TrajectoryServer(Node):
                                  message_info["source_timestamp"])
 
     def _on_goal(self, msg, message_info, topic):
-        """A goal message (any of the three topics): number it and queue it for the planning
-        worker, with the parameters in force now. Cheap, so that a storm of goals is taken as
-        fast as it comes; the worker answers every one."""
+        """A goal message on one of the three topics: recorded, then submitted."""
         self._record(msg, message_info, topic)
+        self.submit(msg)
+
+    def submit(self, msg, action=None, tag=None):
+        """Number a goal (JointTrajectory, MultiDOFJointTrajectory or PoseStamped) and queue it
+        for the planning worker with the parameters in force now; returns its GoalInfo. Cheap,
+        so that a storm of goals is taken as fast as it comes; the worker answers every one.
+        `action`: the action goal it carries out; `tag`: its client_tag (default
+        header.frame_id)."""
         settings, limits = self._planning()
-        info = GoalInfo(next(self._goal_ids), msg.header.frame_id, settings.interpolator)
+        info = GoalInfo(next(self._goal_ids), msg.header.frame_id if tag is None else tag,
+                        settings.interpolator, action=action,
+                        settles=action is not None and bool(self.feedback_topic))
         request = GoalRequest(info, stamp_ns(msg.header.stamp), msg, settings, limits,
                               self._cartesian_settings(settings),
-                              self.get_parameter("tip_frame").value)
+                              self.get_parameter("tip_frame").value,
+                              self.get_parameter("allow_partial_joints_goal").value)
         with self._work_ready:
+            if self._motion is None:
+                self._mark_final(info, "rejected", ERROR, self._no_state, reason="no_state",
+                                 detail=self._no_state)
+                self._events_ready.trigger()
+                return info
             self._work.append(request)
             self._work_ready.notify()
+        return info
 
     def _plan_goals(self):
         """The planning worker: plan and install the queued goals in order, and answer each.
@@ -544,26 +718,58 @@ class TrajectoryServer(Node):
             self._events_ready.trigger()
 
     def _plan(self, request):
-        """Plan one goal and install it, or mark it rejected."""
+        """Plan one goal and install it, or mark it rejected. An empty JointTrajectory stops:
+        the goals that run or wait are canceled, and it brakes to rest (as JTC does)."""
+        info = request.info
         try:
-            goal = self._goal(request)
-            self._reject_past(request.stamp_ns, goal.times)
+            if isinstance(request.message, JointTrajectory) and not request.message.points:
+                self._cancel_all(f"stopped by goal {info.goal_id} (an empty trajectory)",
+                                 keep=info)
+                goal = None
+            else:
+                goal = self._goal(request)
+                request = self._resolved(request, goal)
+                self._reject_past(request.stamp_ns, goal.times)
             pending = self._install(request, goal, request.stamp_ns)
         except GoalRejected as rejection:
             with self._lock:
-                self._mark_final(request.info, "rejected", ERROR, rejection.detail,
+                self._mark_final(info, "rejected", ERROR, rejection.detail,
                                  reason=rejection.reason, detail=rejection.detail)
             return
         except Exception as error:  # a fault of ours: answer, say so, keep the node running
             detail = f"{type(error).__name__}: {error}"
             with self._lock:
-                self._mark_final(request.info, "rejected", ERROR, f"internal error: {detail}",
+                self._mark_final(info, "rejected", ERROR, f"internal error: {detail}",
                                  reason="internal", detail=detail)
             return
         if pending is not None:
             plan = self._plan_message(pending)
             with self._lock:
                 self._events.append(("plan", plan))
+
+    def _resolved(self, request, goal):
+        """`request` with interpolator `auto` resolved for `goal` (JTC's rule: linear for
+        positions only, cubic with velocities, quintic with accelerations; Cartesian goals:
+        quintic), and joint goals' point fields fitted to the method: cubic ignores given
+        accelerations, the spline given accelerations and interior velocities (it sets them
+        for continuous acceleration), so that MoveIt's p, v, a at every point plan with
+        either."""
+        method = request.settings.interpolator
+        if method == "auto":
+            if not isinstance(goal, JointGoal):
+                method = "quintic"
+            elif any(goal.accelerations):
+                method = "quintic"
+            else:
+                method = "cubic" if any(goal.velocities) else "linear"
+            request.info.interpolator = method
+        if isinstance(goal, JointGoal) and method in ("cubic", "spline"):
+            goal.accelerations[:] = [[] for _ in goal.accelerations]
+            if method == "spline" and any(goal.velocities):
+                last = goal.velocities[-1]
+                goal.velocities[:] = [[0.0] * len(v) for v in goal.velocities[:-1]] + [last]
+        return dataclasses.replace(request, settings=dataclasses.replace(
+            request.settings, interpolator=method))
 
     def _goal(self, request):
         """The message as the planner takes it (seconds, radians): a JointGoal or a
@@ -576,9 +782,13 @@ class TrajectoryServer(Node):
         times = [duration_seconds(p.time_from_start, f"points[{i}].time_from_start")
                  for i, p in enumerate(msg.points)]
         if isinstance(msg, JointTrajectory):
+            if not request.allow_partial and sorted(msg.joint_names) != sorted(self.joint_names):
+                missing = sorted(set(self.joint_names) - set(msg.joint_names))
+                raise GoalRejected("partial_joints", f"joint_names: {', '.join(missing)} missing "
+                                                     f"(allow_partial_joints_goal is false)")
             return JointGoal(list(msg.joint_names), [p.positions for p in msg.points], times,
-                             [p.velocities for p in msg.points],
-                             [p.accelerations for p in msg.points])
+                             [list(p.velocities) for p in msg.points],
+                             [list(p.accelerations) for p in msg.points])
         if len(msg.joint_names) > 1:
             raise GoalRejected("invalid_input", f"joint_names: one frame per goal, got "
                                                 f"{list(msg.joint_names)}")
@@ -607,14 +817,8 @@ class TrajectoryServer(Node):
                                                f"the past")
 
     def _on_cancel(self, request, response):
-        """Cancel every goal that runs, waits to start, or waits to be planned, and brake."""
-        with self._lock:
-            queued = [r.info for r in self._work if r is not None]
-            goals = [g for g in [self._active, self._planning_goal]
-                     + [p.goal for p in self._pending] + queued if g is not None and not g.final]
-            for goal in goals:
-                self._mark_final(goal, "canceled", WARN, "canceled: braking to rest")
-        self._events_ready.trigger()
+        """~/cancel: cancel every goal, and brake to rest."""
+        goals = self._cancel_all("canceled: braking to rest")
         if not goals:
             response.success, response.message = False, "no goal is running"
             return response
@@ -622,6 +826,32 @@ class TrajectoryServer(Node):
         response.success = True
         response.message = f"canceled goal {', '.join(str(g.goal_id) for g in goals)}"
         return response
+
+    def _cancel_all(self, message, keep=None):
+        """Mark canceled every goal that runs, waits to start, is planned or waits to be planned
+        (but `keep`); returns them. The caller brakes."""
+        with self._lock:
+            queued = [r.info for r in self._work if r is not None]
+            goals = [g for g in [self._active, self._planning_goal]
+                     + [p.goal for p in self._pending] + queued + self._settling
+                     if g is not None and g is not keep and not g.final]
+            for goal in goals:
+                self._mark_final(goal, "canceled", WARN, message)
+        self._events_ready.trigger()
+        return goals
+
+    def stop_goal(self, info, event, level, message, **values):
+        """End one goal with `event` (canceled, aborted): if it runs or waits to start, the
+        joints brake to rest; if it waits to be planned, it is dropped. False if it had ended."""
+        with self._lock:
+            moving = info is self._active or any(p.goal is info for p in self._pending)
+            if info in self._settling:
+                self._settling.remove(info)
+            ended = self._mark_final(info, event, level, message, **values)
+        self._events_ready.trigger()
+        if ended and moving:
+            self._install(None, None, 0)
+        return ended
 
     # --- reporting -----------------------------------------------------------------------------
 
@@ -662,6 +892,8 @@ class TrajectoryServer(Node):
                 "interpolator": goal.interpolator if goal else ""}
         keys.update(values)
         self._publish_status(level, message, keys)
+        if goal is not None and goal.action is not None and event in FINAL_EVENTS:
+            goal.action.finish(event, message, values)
         text = f"goal {keys['goal_id'] or '-'} {event}: {message}"
         if level == ERROR:  # one call site per severity: rclpy's logger insists
             self.get_logger().error(text)
