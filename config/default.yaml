@@ -1,17 +1,35 @@
-# trajectory_server parameters, as a ROS 2 params file:
-#   ros2 run trajectory_server trajectory_server --ros-args --params-file config/default.yaml
-# Units: radians, seconds.
+# trajectory_server parameters, as a ROS 2 params file (generated: python -m
+# trajectory_server.parameters yaml > config/default.yaml):
+#   trajectory_server --ros-args --params-file config/default.yaml
+# Units: radians, seconds. Commented out: resolved from the robot at start-up.
 /**:
   ros__parameters:
-    interpolator: quintic      # linear | cubic | spline | quintic | lspb
-    on_limit: scale            # scale: stretch time uniformly to fit the limits; reject: refuse the goal
-    synchronize: true          # all joints start and stop together (the lecture's normalized movement)
-    pass_through: false        # lspb: pseudo via points so that every waypoint is reached exactly
-    # Fixed at start-up:
-    # robot: panda             # or ur5, ur10, kinova, xarm7, z1, or a URDF path
-    # rate_hz: 100.0           # Hz
-    thread_priority: 50        # SCHED_FIFO priority of the setpoint thread where allowed; 0: normal
-    # Limits default to the URDF's velocities and, since URDFs have no accelerations, to the
-    # robot's documented ones; for the panda (Franka datasheet), in rad/s^2:
-    # max_acceleration: [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
-    # (every other robot: 5.0 per joint). Give per-joint lists in joint_names order.
+    robot: panda  # a robot name or a URDF path; fixed at start-up
+    # joint_names: the robot's arm joints
+    rate_hz: 100.0  # 1..10000 Hz; fixed at start-up
+    thread_priority: 50  # an integer 0..99; fixed at start-up
+    interpolator: quintic  # linear, cubic, spline, quintic, lspb
+    blend_acceleration: 0.0  # 0, or per joint 0.001..the robot's documented value
+    pass_through: false  # true, false
+    # max_velocity: the URDF's
+    # max_acceleration: the robot's documented values (panda: Franka datasheet; others 5)
+    velocity_scaling: 1.0  # 0.001..1
+    acceleration_scaling: 1.0  # 0.001..1
+    on_limit: scale  # scale, reject
+    synchronize: true  # true, false
+    max_duration: 600.0  # 0.01..3600 s
+    allow_nonzero_velocity_at_trajectory_end: false  # true, false
+    # initial_positions: the robot's home pose
+    goal_position_tolerance: 0.001  # 0..0.1 rad
+    max_points: 10000  # an integer 1..100000
+    # tip_frame: the robot's (below)
+    max_linear_velocity: 0.25  # 0.001..10 m/s
+    max_linear_acceleration: 1.0  # 0.001..100 m/s^2
+    max_angular_velocity: 1.0  # 0.001..20 rad/s
+    max_angular_acceleration: 4.0  # 0.001..200 rad/s^2
+    ik_position_tolerance: 0.0001  # 1e-09..0.01 m
+    ik_orientation_tolerance: 0.001  # 1e-09..0.1 rad
+    singularity_threshold: 0.01  # 0..1
+    max_joint_step: 0.1  # 0.0001..3.14159 rad
+    record: false  # true, false; fixed at start-up
+    record_path: ''  # a file or folder; empty: the default; fixed at start-up

@@ -63,6 +63,8 @@ class Settings:
     synchronize: bool = True
     goal_position_tolerance: float = 1e-3  # rad
     max_points: int = 10_000
+    max_duration: float = 600.0  # s, the longest plan a goal may have
+    allow_nonzero_velocity_at_trajectory_end: bool = False
 
 
 @dataclass(frozen=True)
