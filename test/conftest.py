@@ -32,10 +32,12 @@ def ros():
     rclpy.try_shutdown()
 
 
-def start_server(name="trajectory_server", *, new_session=False, **parameters):
-    """The node in its own process, with -p name:=value parameters; `new_session`: in a process
-    group of its own (with its recording process), so that a test can kill both."""
-    args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-r", f"__node:={name}"]
+def start_server(name="trajectory_server", *, new_session=False, arguments=(), **parameters):
+    """The node in its own process, with ROS `arguments` (such as --params-file FILE), then
+    -p name:=value parameters; `new_session`: in a process group of its own (with its recording
+    process), so that a test can kill both."""
+    args = [sys.executable, "-m", "trajectory_server", "--ros-args", "-r", f"__node:={name}",
+            *arguments]
     for key, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         args += ["-p", f"{key}:={text}"]

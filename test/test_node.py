@@ -246,8 +246,7 @@ def test_every_bad_goal_is_rejected_and_harmless(harness):
         assert J1 in detail and "limit" in detail
         h.set_parameters(on_limit="scale", interpolator="lspb", blend_acceleration=[0.01])
         rejected("infeasible_blend", joints=[J1], positions=[[0.5]], times=[1.0])
-        h.set_parameters(interpolator="quintic", blend_acceleration=[1e9], max_points=2)
-        h.set_parameters(blend_acceleration=[])
+        h.set_parameters(interpolator="quintic", blend_acceleration=0.0, max_points=2)
         rejected("too_many_points", joints=[J1], positions=[[0.1], [0.2], [0.3]],
                  times=[1.0, 2.0, 3.0])
     finally:

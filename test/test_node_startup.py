@@ -61,13 +61,29 @@ def test_another_robot_in_a_namespace_with_a_remapped_name(ros):
     ("max_velocity", "[1.0,2.0]", "max_velocity"),
     ("thread_priority", "100", "0..99"),
     ("thread_priority", "2.5", "0..99"),
+    ("blend_acceleration", "[1.0,2.0]", "2 values"),
+    ("max_velocity", "[20.0,2.0,2.0,2.0,2.0,2.0,2.0]", "2.175"),  # above the URDF's
+    ("max_acceleration", "[500.0,5.0,5.0,5.0,5.0,5.0,5.0]", "15"),  # above the datasheet's
+    ("max_velocity", "[1.0e-300,1.0,1.0,1.0,1.0,1.0,1.0]", "floor"),
+    ("velocity_scaling", ".nan", "nan"),
+    ("rate_hz", "abc", "rate_hz"),
+    ("interpolator", "5", "interpolator"),
+    ("max_velcity", "[1.0]", "not a parameter"),  # a typo is not ignored
+    ("use_sim_time", "true", "sim time"),
+    ("use_sim_time", "1", "BOOL"),  # rclpy's own type error
+    ("record_path", "", "record_path"),  # a -p rule rcl cannot parse
+    ("max_velocity", "[1.0,abc]", "max_velocity"),  # the same
 ])
-def test_bad_start_up_values_stop_the_node_with_the_reason(parameter, value, words):
+def test_bad_start_up_values_stop_the_node_with_one_line(parameter, value, words):
     result = subprocess.run([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
                              f"{parameter}:={value}"], capture_output=True, text=True,
                             timeout=60)
-    assert result.returncode != 0
-    assert words in result.stdout + result.stderr
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.splitlines()
+    ours = [line for line in lines if line.startswith("trajectory_server:")]
+    assert len(ours) == 1 and parameter in ours[0] and words in ours[0], result.stderr
+    assert all("[rcl]" in line for line in lines if line not in ours), result.stderr  # its own
+    assert "Traceback" not in result.stdout + result.stderr
 
 
 def test_send_command_waits_for_the_final_status(ros, server):

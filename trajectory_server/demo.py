@@ -123,8 +123,7 @@ def _sequence(rclpy, rate_hz):
 
     def configure(**values):
         call(set_parameters, SetParameters.Request(parameters=[
-            (Parameter(k, Parameter.Type.DOUBLE_ARRAY, v) if v == [] else Parameter(k, value=v))
-            .to_parameter_msg() for k, v in values.items()]))
+            Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]))
 
     def goal(joints, points, times=None):
         msg = JointTrajectory(joint_names=joints)
@@ -158,7 +157,7 @@ def _sequence(rclpy, rate_hz):
     configure(interpolator="lspb", blend_acceleration=[math.radians(50)])
     send("lecture LSPB 10°, 35°, 25°, 10° (2, 1, 3 s; |a| = 50°/s²)",
          goal(["panda_joint1"], [[lecture[1]], [lecture[2]], [lecture[3]]], [2.0, 3.0, 6.0]))
-    configure(interpolator="quintic", blend_acceleration=[])
+    configure(interpolator="quintic", blend_acceleration=0.0)
     pose = (home[:4] + [0.4, 0.3, -0.3, 0.4]).tolist()
     send("4-joint quintic through a via point (1.5, 3 s)",
          goal(JOINTS, [(home[:4] + [0.2, 0.15, -0.15, 0.2]).tolist(), pose], [1.5, 3.0]))

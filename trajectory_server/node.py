@@ -13,6 +13,7 @@ advanced by the monotonic clock: see stream.stream_clock).
 import gc
 import itertools
 import math
+import re
 import sys
 import threading
 from dataclasses import dataclass
@@ -22,10 +23,10 @@ import rclpy
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -39,6 +40,8 @@ from .errors import GoalRejected
 from .limits import Limits
 from .motion import (JointGoal, Motion, Settings, brake_motion, plan_cartesian_motion,
                      plan_joint_goal)
+from .parameters import (CARTESIAN_NUMBERS, SIM_TIME_PROBLEM, TABLE, Context, ParameterError,
+                         per_joint, refusal, robot_context, unknown)
 from .robot import load_robot
 from .stream import TickLoop, stream_clock
 
@@ -50,57 +53,6 @@ MIN_PLAN_MARGIN, MAX_PLAN_MARGIN = 0.0005, 0.05
 1.5 times the last planning time, within these bounds (twice it after a plan that came too late
 for its tick)."""
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-
-# name: (default, description). None: empty, filled in from the robot at start-up.
-PARAMETERS = {
-    "robot": ("panda", "example-robot-data arm (panda, ur5, ur10, kinova, xarm7, z1) or a URDF "
-                       "path; fixed at start-up"),
-    "joint_names": (None, "joints to drive, in this order (default: the robot's arm joints); "
-                          "fixed at start-up"),
-    "rate_hz": (100.0, "setpoint rate in Hz; fixed at start-up"),
-    "thread_priority": (50, "SCHED_FIFO priority (1-99) of the setpoint thread, if the system "
-                            "allows it; 0: normal scheduling; fixed at start-up"),
-    "interpolator": ("quintic", "linear | cubic | spline | quintic | lspb"),
-    "blend_acceleration": (None, "lspb |acceleration| in rad/s^2: one value, or one per joint; "
-                                 "empty: max_acceleration"),
-    "pass_through": (False, "lspb: pseudo via points so every waypoint is reached exactly"),
-    "max_velocity": (None, "per-joint velocity limits in rad/s (default: the URDF's)"),
-    "max_acceleration": (None, "per-joint acceleration limits in rad/s^2 (default: the robot's "
-                               "documented values)"),
-    "velocity_scaling": (1.0, "factor in (0, 1] on max_velocity"),
-    "acceleration_scaling": (1.0, "factor in (0, 1] on max_acceleration"),
-    "on_limit": ("scale", "scale: stretch time to fit the limits; reject: refuse the goal"),
-    "synchronize": (True, "all joints start and stop together"),
-    "initial_positions": (None, "start-up positions in rad (default: the robot's home pose); "
-                                "fixed at start-up"),
-    "goal_position_tolerance": (1e-3, "rad: how far a first point at time 0 may be from the "
-                                      "current setpoint"),
-    "max_points": (10_000, "most points a goal may have"),
-    "tip_frame": ("", "end-effector frame of Cartesian goals (default: the robot's, e.g. "
-                      "panda_hand_tcp, tool0 for UR)"),
-    "max_linear_velocity": (0.25, "m/s, Cartesian goals"),
-    "max_linear_acceleration": (1.0, "m/s^2, Cartesian goals"),
-    "max_angular_velocity": (1.0, "rad/s, Cartesian goals"),
-    "max_angular_acceleration": (4.0, "rad/s^2, Cartesian goals"),
-    "ik_position_tolerance": (1e-4, "m: IK must reach every sample this closely"),
-    "ik_orientation_tolerance": (1e-3, "rad: IK must reach every sample this closely"),
-    "singularity_threshold": (0.01, "smallest singular value of the 6xn tip Jacobian allowed "
-                                    "along a Cartesian path"),
-    "max_joint_step": (0.1, "rad per sample: a larger joint change between Cartesian samples "
-                            "is a jump (rejected)"),
-    "record": (False, "record every topic of the node to MCAP; fixed at start-up"),
-    "record_path": ("", "MCAP file or folder (default runs/trajectory_server_<UTC time>.mcap); "
-                        "fixed at start-up"),
-}
-FIXED = ("robot", "joint_names", "rate_hz", "thread_priority", "initial_positions", "record",
-         "record_path")
-CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-                     "max_angular_acceleration", "ik_position_tolerance",
-                     "ik_orientation_tolerance", "singularity_threshold", "max_joint_step")
-NUMBERS = ("rate_hz", "velocity_scaling", "acceleration_scaling",
-           "goal_position_tolerance") + CARTESIAN_NUMBERS
-NUMBER_LISTS = ("blend_acceleration", "max_velocity", "max_acceleration", "initial_positions")
-
 
 @dataclass
 class GoalInfo:
@@ -125,23 +77,13 @@ class TrajectoryServer(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        for name, (default, description) in PARAMETERS.items():
-            if name == "joint_names":  # typed, but empty unless overridden
-                default = Parameter.Type.STRING_ARRAY
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=name in FIXED,
-                dynamic_typing=name in NUMBERS + NUMBER_LISTS + ("max_points", "thread_priority")))
-        if self.get_clock().ros_time_is_active:
-            raise ValueError("use_sim_time: the setpoint stream runs on the system clock")
-        self.robot = load_robot(self.get_parameter("robot").value)
-        self.joint_names = self._joint_names()
+        self._declare_parameters()
+        self.joint_names = list(self._parameter_context.joint_names)
         j = len(self.joint_names)
         index = [self.robot.joint_names.index(n) for n in self.joint_names]
         self._lower, self._upper = self.robot.lower[index], self.robot.upper[index]
-        self._validate_startup(index)
         self.rate_hz = float(self.get_parameter("rate_hz").value)
-        initial = self._numbers("initial_positions")
-        initial = self.robot.home[index] if initial is None else initial
+        initial = np.array(self.get_parameter("initial_positions").value, dtype=float)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._lock = threading.Lock()
@@ -164,7 +106,7 @@ class TrajectoryServer(Node):
         self._recording_state = "off"
         self._recorder = self._start_recording(
             [(self._setpoints, reliable), (self._status, reliable), (self._planned, latched),
-             (goals, reliable), (lines, reliable), (poses, reliable)], initial)
+             (goals, reliable), (lines, reliable), (poses, reliable)])
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
         self._motion = Motion(np.array(initial, dtype=float))
@@ -206,122 +148,69 @@ class TrajectoryServer(Node):
 
     # --- parameters ----------------------------------------------------------------------------
 
-    def _value(self, name):
-        """A parameter's value; None while it is declared but unset (empty lists)."""
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
-
-    def _joint_names(self):
-        names = self._value("joint_names")
-        if not names:
-            return list(self.robot.joint_names)
-        unknown = [n for n in names if n not in self.robot.joint_names]
-        if unknown or len(set(names)) != len(names):
-            raise ValueError(f"joint_names: {unknown or 'duplicates'} not among the robot's "
-                             f"joints {list(self.robot.joint_names)}")
-        return list(names)
-
-    def _numbers(self, name):
-        """A numeric list parameter as a float array, or None when empty/unset."""
-        value = self._value(name)
-        return None if value is None or len(value) == 0 else np.array(value, dtype=float)
-
-    def _validate_startup(self, index):
-        """Check the start-up values, and store the effective per-joint limits as parameters so
-        that clients read numbers, not empty placeholders."""
-        defaults = {"max_velocity": self.robot.max_velocity[index],
-                    "max_acceleration": self.robot.max_acceleration[index]}
-        checked = {}
-        for name in PARAMETERS:
-            value = self._value(name)
-            if name in defaults and (value is None or len(value) == 0):
-                value = [float(v) for v in defaults[name]]
-            problem = self._check(name, value, startup=True)
+    def _declare_parameters(self):
+        """Declare every parameter of parameters.TABLE, in its order, and check its start-up
+        value: `robot` and `joint_names` come first, the other defaults and rules depend on
+        them (self.robot, self._parameter_context). Raises ParameterError naming the first bad
+        one."""
+        if self.get_clock().ros_time_is_active:
+            raise ParameterError("use_sim_time", SIM_TIME_PROBLEM)
+        typos = unknown(self._parameter_overrides)  # rclpy would ignore them silently
+        if typos:
+            raise ParameterError(typos[0], "not a parameter of this node")
+        self._parameter_context = Context()
+        for spec in TABLE.values():
+            descriptor = ParameterDescriptor(
+                description=spec.description + (f" ({spec.unit})" if spec.unit else ""),
+                additional_constraints=spec.rule.text, read_only=spec.read_only,
+                dynamic_typing=True)  # types are the rules' to check, with the name
+            value = self.declare_parameter(spec.name, spec.default_value(self._parameter_context),
+                                           descriptor).value
+            problem = spec.problem(value, self._parameter_context)
             if problem:
-                raise ValueError(f"parameter {name}: {problem}")
-            checked[name] = value
-        initial = checked["initial_positions"]
-        if initial is not None and len(initial):
-            q = np.array(initial, dtype=float)
-            bad = np.flatnonzero((q < self._lower) | (q > self._upper))
-            if len(bad):
-                k = int(bad[0])
-                raise ValueError(f"parameter initial_positions: joint {self.joint_names[k]} at "
-                                 f"{q[k]:g} rad is outside {self._lower[k]:g}..{self._upper[k]:g}")
-        self.set_parameters([Parameter(n, value=[float(v) for v in checked[n]])
-                             for n in defaults])
-
-    def _check(self, name, value, startup=False):
-        """Why `value` is not valid for parameter `name`, or None."""
-        j = len(self.joint_names)
-        if name in FIXED and not startup:
-            return "fixed at start-up"
-        if name in NUMBERS:
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                    not math.isfinite(value):
-                return f"expected a number, got {value!r}"
-            if name in ("velocity_scaling", "acceleration_scaling") and not 0 < value <= 1:
-                return f"{value} is not in (0, 1]"
-            if name == "rate_hz" and not 0 < value <= 10_000:
-                return f"{value} Hz is not in (0, 10000]"
-            if name in ("goal_position_tolerance", "singularity_threshold") and value < 0:
-                return f"{value} is negative"
-            if name in CARTESIAN_NUMBERS and name != "singularity_threshold" and value <= 0:
-                return f"{value} must be positive"
-        elif name in NUMBER_LISTS:
-            if value is None or len(value) == 0:
-                return "needs one value per joint" if name in ("max_velocity",
-                                                                "max_acceleration") else None
-            values = list(value)
-            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
-                return f"expected numbers, got {values!r}"
-            allowed = (1, j) if name == "blend_acceleration" else (j,)
-            if len(values) not in allowed:
-                return f"{len(values)} values; expected {' or '.join(map(str, allowed))} " \
-                       f"(joints {', '.join(self.joint_names)})"
-            if name != "initial_positions" and not all(v > 0 for v in values):
-                return f"values must be positive (inf for unlimited), got {values}"
-            if not all(math.isfinite(v) for v in values) and name == "initial_positions":
-                return f"values must be finite, got {values}"
-        elif name == "interpolator" and value not in METHODS:
-            return f"{value!r} is not one of {', '.join(METHODS)}"
-        elif name == "tip_frame" and value and not self.robot.model.existFrame(value):
-            return f"{value!r} is not a frame of {self.robot.name}"
-        elif name == "on_limit" and value not in ("scale", "reject"):
-            return f"{value!r} is neither 'scale' nor 'reject'"
-        elif name == "max_points" and (isinstance(value, bool) or not isinstance(value, int)
-                                       or value < 1):
-            return f"expected a positive integer, got {value!r}"
-        elif name == "thread_priority" and (isinstance(value, bool) or not isinstance(value, int)
-                                            or not 0 <= value <= 99):
-            return f"expected an integer in 0..99, got {value!r}"
-        return None
+                raise ParameterError(spec.name, problem)
+            if spec.name == "robot":
+                try:
+                    self.robot = load_robot(value)
+                except ValueError as error:
+                    raise ParameterError("robot", str(error)) from None
+                self._parameter_context = robot_context(self.robot)
+            elif spec.name == "joint_names":
+                self._parameter_context = robot_context(self.robot, value)
 
     def _on_set_parameters(self, parameters):
-        for parameter in parameters:
-            problem = self._check(parameter.name, parameter.value)
-            if problem:
-                return SetParametersResult(successful=False,
-                                           reason=f"{parameter.name}: {problem}")
+        """Run-time changes: refused (all of them) with the reason when a rule of the table
+        refuses one, for a deletion, an unknown or empty name, or sim time. Never raises: an
+        exception here would end rclpy.spin, and the node."""
+        try:
+            for parameter in parameters:
+                reason = refusal(parameter.name, parameter.value, self._parameter_context)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
+        except Exception as error:  # a fault of a rule: refuse, say which
+            return SetParametersResult(successful=False, reason=f"cannot check {parameters}: "
+                                                                f"{error!r}")
         return SetParametersResult(successful=True)
 
     def _planning(self):
         """The settings and effective limits the next goal is planned with."""
-        value = self.get_parameter
-        blend = self._numbers("blend_acceleration")
-        if blend is not None:
-            blend = np.broadcast_to(blend, (len(self.joint_names),)).copy()
-        settings = Settings(interpolator=value("interpolator").value, blend_acceleration=blend,
-                            pass_through=value("pass_through").value,
-                            on_limit=value("on_limit").value,
-                            synchronize=value("synchronize").value,
-                            goal_position_tolerance=float(value("goal_position_tolerance").value),
-                            max_points=value("max_points").value)
+        def value(name):
+            return self.get_parameter(name).value
+
+        blend = np.array(per_joint(value("blend_acceleration"), len(self.joint_names)))
+        settings = Settings(interpolator=value("interpolator"),
+                            blend_acceleration=blend if blend.any() else None,  # 0: max_acc.
+                            pass_through=value("pass_through"), on_limit=value("on_limit"),
+                            synchronize=value("synchronize"),
+                            goal_position_tolerance=float(value("goal_position_tolerance")),
+                            max_points=value("max_points"),
+                            max_duration=float(value("max_duration")),
+                            allow_nonzero_velocity_at_trajectory_end=value(
+                                "allow_nonzero_velocity_at_trajectory_end"))
         limits = Limits(self._lower, self._upper,
-                        self._numbers("max_velocity") * value("velocity_scaling").value,
-                        self._numbers("max_acceleration") * value("acceleration_scaling").value)
+                        np.array(value("max_velocity"), dtype=float) * value("velocity_scaling"),
+                        np.array(value("max_acceleration"), dtype=float)
+                        * value("acceleration_scaling"))
         return settings, limits
 
     # --- time ----------------------------------------------------------------------------------
@@ -613,15 +502,13 @@ class TrajectoryServer(Node):
 
     # --- recording -----------------------------------------------------------------------------
 
-    def _start_recording(self, endpoints, initial):
+    def _start_recording(self, endpoints):
         """A Recorder of every topic the node publishes and subscribes, when `record` is set."""
-        if not self._value("record"):
+        if not self.get_parameter("record").value:
             return None
         from .recording import Recorder, default_path
-        path = self._value("record_path") or default_path()
-        parameters = {name: self._value(name) for name in PARAMETERS}
-        parameters.update(joint_names=list(self.joint_names),
-                          initial_positions=[float(v) for v in initial])
+        path = self.get_parameter("record_path").value or default_path()
+        parameters = {name: self.get_parameter(name).value for name in TABLE}
         self._recording_state = str(path)
         recorder = Recorder(path, parameters, on_error=self._recording_failed)
         for endpoint, qos in endpoints:
@@ -655,19 +542,27 @@ def main(args=None):
     # The stream thread must get the GIL back within a fraction of a period when it wakes up,
     # not after CPython's default 5 ms switch interval while a goal is being planned.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-    rclpy.init(args=args)
     node = None
     try:
-        node = TrajectoryServer()
+        try:
+            rclpy.init(args=args)
+            node = TrajectoryServer()
+        except (ValueError, ParameterException, rclpy_implementation.RCLError) as error:
+            # A bad start-up parameter (rclpy's own type errors and `-p` rules rcl cannot
+            # parse too) or robot: one line that names it, no traceback.
+            print(f"trajectory_server: {_one_line(error)}", file=sys.stderr)
+            return 2
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:  # a bad start-up parameter or robot: say which, no traceback
-        print(f"trajectory_server: {error}", file=sys.stderr)
-        return 2
     finally:
         if node is not None:
             node.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _one_line(error):
+    """An error's message on one line, without rcl's source locations (", at file.c:352")."""
+    return " ".join(re.sub(r", at \S+:\d+", "", str(error)).split())
