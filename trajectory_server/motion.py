@@ -61,8 +61,10 @@ class Settings:
     pass_through: bool = False
     on_limit: str = "scale"
     synchronize: bool = True
-    goal_position_tolerance: float = 1e-3  # rad
+    goal_position_tolerance: float = 0.01  # rad (MoveIt's start tolerance)
     max_points: int = 10_000
+    max_duration: float = 600.0  # s, the longest plan a goal may have
+    allow_nonzero_velocity_at_trajectory_end: bool = False
 
 
 @dataclass(frozen=True)
