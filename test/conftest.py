@@ -52,7 +52,9 @@ def start_server(name="trajectory_server", *, new_session=False, arguments=(), *
 
 
 def server_output(process):
-    """What the node printed so far."""
+    """What the node printed so far (a process not made by start_server: all it printed)."""
+    if not hasattr(process, "log"):
+        return process.stdout.read() if process.stdout else ""
     process.log.flush()
     process.log.seek(0)
     return process.log.read()
@@ -198,6 +200,7 @@ def server():
 
 @pytest.fixture
 def harness(ros, server):
+    assert server.poll() is None, f"the node has died:\n{server_output(server)[-5000:]}"
     h = Harness(ros)
     h.wait_ready()
     yield h

@@ -11,9 +11,13 @@ from test_node import J1, J2, J3, assert_no_jump, limits, settle
 
 from trajectory_server import control
 from trajectory_server.interpolation import plan
+from trajectory_server.robot import load_robot
 
 pytestmark = pytest.mark.skipif(control.MISSING is not None, reason=str(control.MISSING))
+
+
 ALL = [f"panda_joint{i}" for i in range(1, 8)]
+PANDA = load_robot("panda")
 
 
 class ActionHarness:
@@ -61,6 +65,12 @@ def moveit_goal(h, start, target, duration=2.0, count=20, offset=0.0):
     return h.goal(ALL, q, times, velocities=v, accelerations=a)
 
 
+def away(q, span):
+    """A target `span` rad from q, toward the other side of 0 (so that goals one after another
+    stay inside the joint limits)."""
+    return q - span if q > 0 else q + span
+
+
 def codes():
     return control.FollowJointTrajectory.Result
 
@@ -69,7 +79,7 @@ def test_a_goal_succeeds_with_feedback(harness, action):
     h = harness
     settle(h)
     q0, _ = h.last_state()
-    target = q0 + np.array([0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.0])
+    target = PANDA.home + np.array([0.3, -0.2, 0.1, 0.2, 0.0, 0.1, 0.0])
     handle, future = action.send(h.goal(ALL, [target], [2.0]))
     result = action.result(future)
     assert result.status == 4  # GoalStatus.STATUS_SUCCEEDED
@@ -105,14 +115,14 @@ def test_cancel_brakes_within_the_limits_and_ends_canceled(harness, action):
     h = harness
     settle(h)
     q0, _ = h.last_state()
-    handle, future = action.send(h.goal([J1], [[q0[0] + 1.5]], [3.0]))
+    handle, future = action.send(h.goal([J1], [[away(q0[0], 1.5)]], [3.0]))
     h.spin(1.0)
     cancel = handle.cancel_goal_async()
     assert h.spin_until(cancel.done, 10)
     result = action.result(future)
     assert result.status == 5  # CANCELED
     assert h.spin_until(lambda: np.all(h.last_state()[1] == 0), 10)
-    assert abs(h.last_state()[0][0] - (q0[0] + 1.5)) > 0.05  # it stopped short
+    assert abs(h.last_state()[0][0] - away(q0[0], 1.5)) > 0.05  # it stopped short
     v_max, a_max = limits(h)
     t, q, qd = h.arrays(origin_ns=h.setpoints[0][0])
     assert_no_jump(t, q, qd, v_max, a_max)
@@ -122,7 +132,7 @@ def test_a_topic_goal_preempts_an_action_goal(harness, action):
     h = harness
     settle(h)
     q0, _ = h.last_state()
-    _, future = action.send(h.goal([J1], [[q0[0] + 1.0]], [3.0]))
+    _, future = action.send(h.goal([J1], [[away(q0[0], 1.0)]], [3.0]))
     h.spin(0.5)
     tag, final = h.send(h.goal([J2], [[q0[1] + 0.1]], [1.0]))
     assert final["event"] == "succeeded"
@@ -139,7 +149,7 @@ def test_two_clients_each_get_their_result(ros, harness, action):
     try:
         second = ActionHarness(other)
         q0, _ = h.last_state()
-        _, first_future = action.send(h.goal([J1], [[q0[0] + 0.8]], [3.0]))
+        _, first_future = action.send(h.goal([J1], [[away(q0[0], 0.8)]], [3.0]))
         h.spin(0.3)
         _, second_future = second.send(h.goal([J3], [[q0[2] + 0.2]], [1.0]))
         second_result = second.result(second_future)
@@ -157,7 +167,9 @@ def test_a_moveit_style_goal_succeeds(harness, action, interpolator):
     h.set_parameters(interpolator=interpolator)
     try:
         q0, _ = h.last_state()
-        target = q0 + np.array([0.4, -0.3, 0.2, 0.3, -0.2, 0.3, 0.1])
+        target = PANDA.home + np.array([0.4, -0.3, 0.2, 0.3, -0.2, 0.3, 0.1])
+        if np.abs(q0 - target).max() < 0.1:
+            target = PANDA.home
         _, future = action.send(moveit_goal(h, q0, target, offset=0.005))
         result = action.result(future)
         assert result.result.error_code == codes().SUCCESSFUL, result.result.error_string
@@ -193,7 +205,7 @@ def test_controller_state_and_query_state_show_the_plan(harness):
                                "/trajectory_server/controller_state", states.append, 10)
     query = h.node.create_client(control.QueryTrajectoryState, "/trajectory_server/query_state")
     q0, _ = h.last_state()
-    tag = h.client.publish(h.goal([J1], [[q0[0] + 0.5]], [2.0]))
+    tag = h.client.publish(h.goal([J1], [[away(q0[0], 0.5)]], [2.0]))
     assert h.accepted(tag)["event"] == "accepted"
     h.spin(1.0)
     assert len(states) >= 20  # 50 Hz
@@ -202,7 +214,7 @@ def test_controller_state_and_query_state_show_the_plan(harness):
     np.testing.assert_allclose(msg.error.positions, 0.0, atol=1e-12)
     start_ns = h.plan_start_ns()
     v_max, a_max = limits(h)
-    expected = plan(np.array([[q0[0]], [q0[0] + 0.5]]), [0, 2.0], method="quintic",
+    expected = plan(np.array([[q0[0]], [away(q0[0], 0.5)]]), [0, 2.0], method="quintic",
                     max_velocity=v_max[:1], max_acceleration=a_max[:1])
     from builtin_interfaces.msg import Time
     at_ns = start_ns + 700_000_000
@@ -221,7 +233,7 @@ def test_an_empty_trajectory_stops_what_runs(harness):
     h = harness
     settle(h)
     q0, _ = h.last_state()
-    running = h.client.publish(h.goal([J1], [[q0[0] + 1.5]], [3.0]))
+    running = h.client.publish(h.goal([J1], [[away(q0[0], 1.5)]], [3.0]))
     assert h.accepted(running)["event"] == "accepted"
     h.spin(1.0)
     tag, final = h.send(h.goal([J1], []))
@@ -269,7 +281,7 @@ def test_feedback_starts_from_the_measured_state_and_trips_tolerances(ros, feedb
         q0, _ = h.last_state()
         tolerance = control.JointTolerance(name=J1, position=1e-4)
         # A 20 ms lag at speed is more than 1e-4 rad behind: the path tolerance trips.
-        _, future = action.send(h.goal([J1], [[q0[0] + 1.0]], [2.0]),
+        _, future = action.send(h.goal([J1], [[away(q0[0], 1.0)]], [2.0]),
                                 path_tolerance=[tolerance])
         result = action.result(future)
         assert result.result.error_code == codes().PATH_TOLERANCE_VIOLATED, \
@@ -281,7 +293,7 @@ def test_feedback_starts_from_the_measured_state_and_trips_tolerances(ros, feedb
         # Loose tolerances hold: the goal succeeds once the robot has settled at the end.
         q0, _ = h.last_state()
         loose = control.JointTolerance(name=J1, position=0.5)
-        _, future = action.send(h.goal([J1], [[q0[0] - 0.5]], [1.5]), path_tolerance=[loose],
+        _, future = action.send(h.goal([J1], [[away(q0[0], 0.5)]], [1.5]), path_tolerance=[loose],
                                 goal_tolerance=[control.JointTolerance(name=J1, position=1e-3)])
         result = action.result(future)
         assert result.result.error_code == codes().SUCCESSFUL, result.result.error_string

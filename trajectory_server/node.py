@@ -19,6 +19,7 @@ import math
 import re
 import sys
 import threading
+import traceback
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -344,10 +345,12 @@ class TrajectoryServer(Node):
         return (ns - self._epoch_ns) / 1e9
 
     def _cartesian_settings(self, settings):
-        """The Cartesian planning parameters in force."""
+        """The Cartesian planning parameters in force (interpolator auto: quintic, since a pose
+        carries no velocities)."""
         value = self.get_parameter
         return CartesianSettings(
-            interpolator=settings.interpolator, pass_through=settings.pass_through,
+            interpolator="quintic" if settings.interpolator == "auto" else settings.interpolator,
+            pass_through=settings.pass_through,
             on_limit=settings.on_limit,
             **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
 
@@ -866,7 +869,7 @@ def main(args=None):
             # parse too) or robot: one line that names it, no traceback.
             print(f"trajectory_server: {_one_line(error)}", file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        _spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -875,6 +878,21 @@ def main(args=None):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _spin(node):
+    """rclpy.spin, but a callback that raises (a bug of ours) is logged with its traceback and
+    the node goes on: the stream must not lose its executor over one message."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while node.context.ok():
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception:
+            node.get_logger().error(f"a callback failed (a bug: please report it):\n"
+                                    f"{traceback.format_exc()}")
 
 
 def _one_line(error):
