@@ -246,12 +246,12 @@ def test_an_empty_trajectory_stops_what_runs(harness):
 
 # --- robot feedback --------------------------------------------------------------------------
 
-def start_sim_robot(initial, lag=0.02, stall_after=None, server="/fb"):
+def start_sim_robot(initial, lag=0.02, stall_after=None, server="/fb", topic="/joint_states"):
     import subprocess
     import sys
     args = [sys.executable, "-m", "trajectory_server", "sim-robot", "--server", server,
             "--joints", ",".join(ALL), "--initial", ",".join(f"{x:.17g}" for x in initial),
-            "--lag", str(lag)]
+            "--lag", str(lag), "--topic", topic]
     if stall_after is not None:
         args += ["--stall-after", str(stall_after)]
     return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -297,5 +297,48 @@ def test_feedback_starts_from_the_measured_state_and_trips_tolerances(ros, feedb
                                 goal_tolerance=[control.JointTolerance(name=J1, position=1e-3)])
         result = action.result(future)
         assert result.result.error_code == codes().SUCCESSFUL, result.result.error_string
+    finally:
+        h.destroy()
+
+
+@pytest.fixture(scope="module")
+def stalled_server():
+    """A robot that stops following 2 s after the stream starts, and a node that watches it."""
+    robot = start_sim_robot(PANDA.home, stall_after=2.0, server="/stall", topic="/stall_states")
+    server = start_server("stall", joint_states_topic="/stall_states", max_tracking_error=0.2)
+    yield server
+    robot.terminate()
+    robot.wait()
+    stop_server(server)
+
+
+def test_a_stalled_robot_trips_the_goal_time_and_the_tracking_error(ros, stalled_server):
+    h = Harness(ros, server="/stall")
+    try:
+        h.wait_ready()
+        h.spin(2.5)  # the robot has stalled
+        action = ActionHarness(h, server="/stall")
+        q0, _ = h.last_state()
+        # 0.1 rad short of the goal at its end (inside max_tracking_error 0.2): the goal
+        # tolerance fails goal_time_tolerance after the end.
+        goal_tolerance = [control.JointTolerance(name=J1, position=0.01)]
+        from builtin_interfaces.msg import Duration
+        began = time.monotonic()
+        _, future = action.send(h.goal([J1], [[away(q0[0], 0.1)]], [1.0]),
+                                goal_tolerance=goal_tolerance,
+                                goal_time_tolerance=Duration(sec=0, nanosec=500_000_000))
+        result = action.result(future)
+        assert result.result.error_code == codes().GOAL_TOLERANCE_VIOLATED, \
+            result.result.error_string
+        assert J1 in result.result.error_string
+        assert time.monotonic() - began >= 1.5  # the end (1 s) and the goal time (0.5 s)
+        # 0.5 rad on the topic: the setpoint runs away from the stalled robot, the goal is
+        # aborted (tracking_error) and the joints brake within their limits.
+        q0, _ = h.last_state()
+        tag, final = h.send(h.goal([J1], [[away(q0[0], 0.5)]], [1.0]))
+        assert final["event"] == "aborted" and final["reason"] == "tracking_error", final
+        assert h.spin_until(lambda: np.all(h.last_state()[1] == 0), 10)
+        v_max, a_max = limits(h)
+        assert_no_jump(*h.arrays(origin_ns=h.setpoints[0][0]), v_max, a_max)
     finally:
         h.destroy()
