@@ -60,8 +60,8 @@ class ControllerInterfaces:
             node, control.FollowJointTrajectory, "~/follow_joint_trajectory",
             self._execute, goal_callback=self._on_goal, handle_accepted_callback=self._accepted,
             cancel_callback=self._on_cancel)
-        self._state = node.create_publisher(control.JointTrajectoryControllerState,
-                                            "~/controller_state", 10)
+        self.state_publisher = node.create_publisher(control.JointTrajectoryControllerState,
+                                                     "~/controller_state", 10)
         node.create_service(control.QueryTrajectoryState, "~/query_state", self._on_query)
         node.create_timer(1.0 / node.get_parameter("action_monitor_rate").value,
                           self._monitor)
@@ -216,7 +216,7 @@ class ControllerInterfaces:
         msg.error = _point([r - f for r, f in zip(reference, feedback)])
         msg.output = _point(reference)
         msg.speed_scaling_factor = 1.0
-        self._node.publish(self._state, msg)
+        self._node.publish(self.state_publisher, msg)
 
     def _on_query(self, request, response):
         """The plan's state at request.time (ROS clock): what the stream sends then."""

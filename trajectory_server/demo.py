@@ -1,7 +1,8 @@
-"""`trajectory_server demo`: the node with the default panda, a follower that subscribes to the
-setpoints as a controller would, and a sequence of goals that shows the interpolators. Prints a
-table of the run and writes a PNG plot of it. Radians and seconds (degrees where the lecture's
-example is quoted)."""
+"""`trajectory_server demo`: the node with the default panda, a simulated controller that follows
+its setpoints with a lag and publishes /joint_states (the node's robot feedback), and a sequence
+of goals that shows the interpolators, ending with a FollowJointTrajectory goal sent the way
+MoveIt sends one. Prints a table of the run and writes a PNG plot of it. Radians and seconds
+(degrees where the lecture's example is quoted)."""
 
 import math
 import os
@@ -24,6 +25,8 @@ def _steps(deg):
     return [math.radians(d) for d in deg]
 
 
+ROBOT_LAG = 0.05
+"""s, the simulated controller's time constant: its tracking error shows in the plot."""
 MISSED_TICKS_ALLOWED = 0.05
 """The share of ticks the recorded stream may have missed (the node skips and counts them) for
 the demo's check to pass, besides those a MachineWatch beside it missed too (the machine's own
@@ -42,10 +45,17 @@ def run(out_dir="runs", rate_hz=100.0):
           f"{os.environ['ROS_DOMAIN_ID']})", flush=True)
     recording = out_dir / time.strftime("demo_%Y%m%dT%H%M%SZ.mcap", time.gmtime())
     watch = MachineWatch(rate_hz)
+    from .robot import load_robot
+    panda = load_robot("panda")
+    robot = subprocess.Popen([sys.executable, "-m", "trajectory_server", "sim-robot", "--joints",
+                              ",".join(panda.joint_names), "--initial",
+                              ",".join(f"{q:.17g}" for q in panda.home), "--lag",
+                              str(ROBOT_LAG), "--rate", str(rate_hz)])
     server = subprocess.Popen([sys.executable, "-m", "trajectory_server", "--ros-args", "-p",
                                f"rate_hz:={rate_hz}", "-p", "record:=true", "-p",
-                               f"record_path:={recording}"], stdout=subprocess.PIPE,
-                              stderr=subprocess.STDOUT, text=True)
+                               f"record_path:={recording}", "-p",
+                               "joint_states_topic:=/joint_states"], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
     import rclpy
     rclpy.init()
     try:
@@ -57,6 +67,8 @@ def run(out_dir="runs", rate_hz=100.0):
             server.wait(timeout=20)
         except subprocess.TimeoutExpired:
             server.kill()
+        robot.send_signal(signal.SIGINT)
+        robot.wait(timeout=20)
         machine = watch.report()
         watch.close()
     return _verify(recording, out_dir, goals_ok, machine)
@@ -101,12 +113,21 @@ def _sequence(rclpy, rate_hz):
 
     node = rclpy.create_node("trajectory_server_demo")
     setpoints = []  # the follower: what a controller would receive
+    tracking = []   # |measured - setpoint| per joint, when the measured state comes in
 
     def follow(msg):
         setpoints.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
                           list(msg.position), list(msg.velocity)))
 
+    def measured(msg):
+        if setpoints and list(msg.name) == names:
+            tracking.append(np.abs(np.array(msg.position) - setpoints[-1][1]))
+
+    from .robot import load_robot
+    names = list(load_robot("panda").joint_names)
     node.create_subscription(JointState, f"{SERVER}/joint_setpoints", follow,
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(JointState, "/joint_states", measured,
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     client = GoalClient(node, SERVER)
     if not client.wait_for_server(timeout=60):
@@ -170,9 +191,62 @@ def _sequence(rclpy, rate_hz):
     send("... preempted mid-motion by a goal home (all 7 joints)",
          goal([f"panda_joint{k}" for k in range(1, 8)], [home.tolist()], [2.5]))
     client.final_status(first, 5)
+    action_ok = _moveit_goal(node, client, setpoints, home)
     client.spin_until(lambda: False, 1.2)  # one more state status
 
-    return _report(client, runs, setpoints, v_max, a_max, rate_hz)
+    ok = _report(client, runs, setpoints, v_max, a_max, rate_hz)
+    if tracking:
+        worst = np.max(tracking, axis=0)
+        print(f"tracking error of the simulated controller (lag {ROBOT_LAG:g} s), max per joint "
+              f"[rad]: {np.round(worst, 4).tolist()}")
+    return ok and action_ok
+
+
+def _moveit_goal(node, client, setpoints, home):
+    """One FollowJointTrajectory goal as MoveIt sends it: positions, velocities and
+    accelerations at every point (a time-parametrized quintic of the whole move), the first
+    point the current state. Prints its result; True if it succeeded."""
+    from rclpy.action import ActionClient
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from . import control
+    from .messages import duration_message
+    if control.MISSING:
+        print(f"\nFollowJointTrajectory: not available here ({control.MISSING})")
+        return True
+    action = ActionClient(node, control.FollowJointTrajectory,
+                          f"{SERVER}/follow_joint_trajectory")
+    if not action.wait_for_server(timeout_sec=10):
+        print("\nFollowJointTrajectory: the action server did not come up")
+        return False
+    start = np.array(setpoints[-1][1])
+    target = home + np.array([0.3, -0.3, 0.3, 0.3, -0.3, 0.3, 0.3])
+    duration, count = 2.0, 30
+    goal = control.FollowJointTrajectory.Goal()
+    goal.trajectory = JointTrajectory(joint_names=[f"panda_joint{k}" for k in range(1, 8)])
+    for t in np.linspace(0.0, duration, count):
+        s = t / duration
+        shape, rate, curve = (10 * s**3 - 15 * s**4 + 6 * s**5,
+                              (30 * s**2 - 60 * s**3 + 30 * s**4) / duration,
+                              (60 * s - 180 * s**2 + 120 * s**3) / duration**2)
+        goal.trajectory.points.append(JointTrajectoryPoint(
+            positions=(start + shape * (target - start)).tolist(),
+            velocities=(rate * (target - start)).tolist(),
+            accelerations=(curve * (target - start)).tolist(),
+            time_from_start=duration_message(t)))
+    sent = action.send_goal_async(goal)
+    client.spin_until(sent.done, 10)
+    handle = sent.result()
+    result = handle.get_result_async()
+    client.spin_until(result.done, 30)
+    if not result.done():
+        print("\nFollowJointTrajectory: no result")
+        return False
+    answer = result.result().result
+    print(f"\nFollowJointTrajectory, MoveIt-style ({count} points with p, v, a; the first the "
+          f"current state): error_code {answer.error_code} "
+          f"({'SUCCESSFUL' if answer.error_code == 0 else answer.error_string})")
+    return answer.error_code == 0
 
 
 def _cartesian_line(client, configure, setpoints, send):

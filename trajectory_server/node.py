@@ -58,6 +58,8 @@ MIN_PLAN_MARGIN, MAX_PLAN_MARGIN = 0.0005, 0.05
 1.5 times the last planning time, within these bounds (twice it after a plan that came too late
 for its tick)."""
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+FEEDBACK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+"""Robot feedback: best effort matches every publisher; only the newest state matters."""
 QUEUE_DEPTH = 5000
 """Depth of the goal subscriptions and of ~/status: a burst of 1,000 goals (and their 2,000
 statuses) is taken whole, none lost."""
@@ -144,9 +146,8 @@ class TrajectoryServer(Node):
         self._recording_state = "off"
         self._events = []  # (kind, payload) marked by any thread, published by the executor
         self._events_ready = self.create_guard_condition(self._publish_events)
-        self._recorder = self._start_recording(
-            [(self._setpoints, reliable), (self._status, deep), (self._planned, latched)]
-            + [(subscription, deep) for subscription in goal_topics])
+        self._recorder = None
+        self._recorded = set()  # the topics the recorder has a channel for
         self.create_service(Trigger, "~/cancel", self._on_cancel)
 
         self.feedback_topic = self.get_parameter("joint_states_topic").value
@@ -164,8 +165,13 @@ class TrajectoryServer(Node):
         self._planning_goal = None  # the GoalInfo the worker plans now
         self._warm_up(initial)
         self._controller = self._controller_interfaces()
+        endpoints = [(self._setpoints, reliable), (self._status, deep), (self._planned, latched)]
+        endpoints += [(subscription, deep) for subscription in goal_topics]
+        if self._controller is not None:
+            endpoints.append((self._controller.state_publisher, reliable))
         if self.feedback_topic:
-            self._start_feedback()
+            endpoints.append((self._start_feedback(), FEEDBACK_QOS))
+        self._recorder = self._start_recording(endpoints)
         # What start-up made (modules, the robot model, rclpy's entities) lives as long as the
         # node: kept out of the garbage collector's sight, a full collection takes tens of
         # microseconds instead of ~20 ms holding the GIL, so it cannot stall the stream.
@@ -212,13 +218,15 @@ class TrajectoryServer(Node):
 
     def _start_feedback(self):
         """Robot feedback: the measured state from joint_states_topic. The stream starts from
-        the first complete one; until then goals are refused (no_state)."""
+        the first complete one; until then goals are refused (no_state). Returns the
+        subscription."""
         self._feedback_index = {name: k for k, name in enumerate(self.joint_names)}
+        self._feedback_name = self.resolve_topic_name(self.feedback_topic)
         self._measuring = np.full((2, len(self.joint_names)), np.nan)
-        self.create_subscription(JointState, self.feedback_topic, self._on_joint_states,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         timeout = self.get_parameter("joint_states_timeout").value
         self._feedback_timer = self.create_timer(timeout, self._feedback_late)
+        return self.create_subscription(JointState, self.feedback_topic, self._on_joint_states,
+                                        FEEDBACK_QOS)
 
     def _feedback_late(self):
         self._feedback_timer.cancel()
@@ -227,10 +235,11 @@ class TrajectoryServer(Node):
                                       f"{self.get_parameter('joint_states_timeout').value:g} s: "
                                       f"goals are refused (no_state) until it arrives")
 
-    def _on_joint_states(self, msg):
+    def _on_joint_states(self, msg, message_info):
         """A measured state: every joint's position (and velocity where sent) is kept; the
         first complete one starts the stream; then the tracking error and the action's
         tolerances are checked."""
+        self._record(msg, message_info, self._feedback_name)
         for i, name in enumerate(msg.name):
             k = self._feedback_index.get(name)
             if k is None:
@@ -532,8 +541,8 @@ class TrajectoryServer(Node):
     # --- goals ---------------------------------------------------------------------------------
 
     def _record(self, msg, message_info, topic):
-        """Record a received goal with its receive and source times."""
-        if self._recorder is not None:
+        """Record a received message with its receive and source times."""
+        if topic in self._recorded:
             self._recorder.write(topic, msg, message_info["received_timestamp"],
                                  message_info["source_timestamp"])
 
@@ -816,13 +825,18 @@ class TrajectoryServer(Node):
         """A Recorder of every topic the node publishes and subscribes, when `record` is set."""
         if not self.get_parameter("record").value:
             return None
-        from .recording import Recorder, default_path
+        from .recording import Recorder, RecordingError, default_path
         path = self.get_parameter("record_path").value or default_path()
         parameters = {name: self.get_parameter(name).value for name in TABLE}
         self._recording_state = str(path)
         recorder = Recorder(path, parameters, on_error=self._recording_failed)
         for endpoint, qos in endpoints:
-            recorder.add_topic(endpoint.topic_name, endpoint.msg_type, qos)
+            try:
+                recorder.add_topic(endpoint.topic_name, endpoint.msg_type, qos)
+            except RecordingError as error:  # no .msg definition to record it with
+                self.get_logger().warning(f"not recording {endpoint.topic_name}: {error}")
+                continue
+            self._recorded.add(endpoint.topic_name)
         with self._lock:
             if recorder.error is None:
                 self._recording_state = str(recorder.path)
@@ -840,7 +854,7 @@ class TrajectoryServer(Node):
 
     def _publish(self, publisher, msg):
         """Publish, and record what was published: serialized once, for both."""
-        if self._recorder is None:
+        if publisher.topic_name not in self._recorded:
             publisher.publish(msg)
             return
         data = serialize_message(msg)

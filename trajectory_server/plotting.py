@@ -67,7 +67,30 @@ def plot_recording(recording, path):
     plot_profiles(path, t, q, qd, qdd, f"{recording.path.name}: setpoints",
                   list(messages[0].name), knot_times=starts,
                   max_velocity=limit("max_velocity"), max_acceleration=limit("max_acceleration"),
-                  extra_rows=_tip_rows(recording, messages, t, q))
+                  extra_rows=_tip_rows(recording, messages, t, q)
+                  + _tracking_rows(recording, messages, stamps, q))
+
+
+def _tracking_rows(recording, messages, stamps, q):
+    """For a recording with robot feedback (the node's joint_states_topic): the tracking error,
+    each measured position minus the setpoint in force when it was measured (the last one
+    stamped at or before it), at the setpoints' times."""
+    topic = recording.parameters.get("joint_states_topic")
+    measured = recording.on(topic) if topic else []
+    if not measured:
+        return ()
+    names = list(messages[0].name)
+    error = np.full_like(q, np.nan)
+    for m in measured:
+        state = m.message
+        if not set(names) <= set(state.name):
+            continue
+        at = np.searchsorted(stamps, state.header.stamp.sec * 10**9 + state.header.stamp.nanosec,
+                             side="right") - 1
+        if at >= 0:
+            order = [list(state.name).index(n) for n in names]
+            error[at] = np.array(state.position)[order] - q[at]
+    return ((error, "Tracking error [rad]", names, None),)
 
 
 def _tip_rows(recording, messages, t, q):
