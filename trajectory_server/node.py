@@ -1,11 +1,17 @@
-"""The trajectory_server ROS 2 node: joint goals in, a fixed-rate JointState setpoint stream out.
+"""The trajectory_server ROS 2 node: goals in, a fixed-rate JointState setpoint stream out.
 
-Topics and services (relative to the node, so namespaces and remaps work):
-  ~/joint_trajectory     trajectory_msgs/JointTrajectory      goals (subscribed)
-  ~/joint_setpoints      sensor_msgs/JointState               one setpoint per tick, always
-  ~/status               diagnostic_msgs/DiagnosticStatus     every goal event, and state at 1 Hz
-  ~/planned_trajectory   trajectory_msgs/JointTrajectory      the accepted plan (transient local)
-  ~/cancel               std_srvs/Trigger                     brake to rest and hold
+Topics, services and the action (relative to the node, so namespaces and remaps work):
+  ~/joint_trajectory        trajectory_msgs/JointTrajectory          joint goals (subscribed)
+  ~/cartesian_trajectory    trajectory_msgs/MultiDOFJointTrajectory  Cartesian goals (subscribed)
+  ~/pose_goal               geometry_msgs/PoseStamped                one pose (subscribed)
+  ~/joint_setpoints         sensor_msgs/JointState                   one setpoint per tick, always
+  ~/status                  diagnostic_msgs/DiagnosticStatus         every goal event; state at 1 Hz
+  ~/planned_trajectory      trajectory_msgs/JointTrajectory          the accepted plan (latched)
+  ~/cancel                  std_srvs/Trigger                         brake to rest and hold
+  ~/follow_joint_trajectory control_msgs/FollowJointTrajectory       (action.py, where available)
+  ~/controller_state        control_msgs/JointTrajectoryControllerState
+  ~/query_state             control_msgs/QueryTrajectoryState
+  joint_states_topic        sensor_msgs/JointState                   robot feedback (optional)
 Units: radians, seconds; every stamp is on the node's ROS clock (the system clock as of start-up,
 advanced by the monotonic clock: see stream.stream_clock).
 """
