@@ -29,6 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from trajectory_server.messages import key_values, stamp_ns  # noqa: E402
 from trajectory_server.stream import MachineWatch  # noqa: E402
 
 PLAIN_TIMER = """
@@ -149,7 +150,7 @@ def receive(node, topics, seconds, begin=lambda: None):
     subscriptions = [node.create_subscription(
         JointState, topic, lambda m, info, rows=received[topic]: rows.append(
             (info["received_timestamp"], time.time_ns(),
-             m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)),
+             stamp_ns(m.header.stamp))),
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)) for topic in topics]
     end = time.monotonic() + 30
     while not all(received.values()) and time.monotonic() < end:
@@ -200,7 +201,7 @@ def node_state(node, seconds=1.5, server="/trajectory_server"):
     """The node's next `event: state` status as a dict (missed_ticks, scheduling, ...), or {}."""
     states = []
     sub = node.create_subscription(DiagnosticStatus, f"{server}/status",
-                                   lambda m: states.append({kv.key: kv.value for kv in m.values}),
+                                   lambda m: states.append(key_values(m)),
                                    10)
     end = time.monotonic() + seconds
     while time.monotonic() < end and not any(s.get("event") == "state" for s in states):
@@ -219,7 +220,7 @@ def latency(node, trials=20):
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     statuses = []
     node.create_subscription(DiagnosticStatus, "/trajectory_server/status",
-                             lambda m: statuses.append({kv.key: kv.value for kv in m.values}), qos)
+                             lambda m: statuses.append(key_values(m)), qos)
     goals = node.create_publisher(JointTrajectory, "/trajectory_server/joint_trajectory", qos)
     while goals.get_subscription_count() == 0:
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -11,13 +11,11 @@ import time
 import numpy as np
 import pytest
 
+from trajectory_server.messages import stamp_ns
+
 # One ROS_DOMAIN_ID per test run, so that parallel runs don't mix; localhost-only discovery.
 os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 200)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-
-
-def stamp_ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _ros():
@@ -143,18 +141,15 @@ class Harness:
     def goal(self, joints, positions, times=None, stamp=None, tag=None, velocities=None,
              accelerations=None):
         """A JointTrajectory; times None: all zero (timing from the limits)."""
-        from builtin_interfaces.msg import Duration, Time
+        from trajectory_server.messages import duration_message, time_message
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
         msg = JointTrajectory(joint_names=list(joints))
         msg.header.frame_id = tag or ""
         if stamp is not None:
-            ns = round(stamp * 1e9)
-            msg.header.stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+            msg.header.stamp = time_message(round(stamp * 1e9))
         for i, p in enumerate(positions):
-            ns = round((times[i] if times is not None else 0.0) * 1e9)
-            point = JointTrajectoryPoint(positions=[float(x) for x in p],
-                                         time_from_start=Duration(sec=ns // 10**9,
-                                                                  nanosec=ns % 10**9))
+            point = JointTrajectoryPoint(positions=[float(x) for x in p], time_from_start=(
+                duration_message(times[i] if times is not None else 0.0)))
             if velocities is not None:
                 point.velocities = [float(x) for x in velocities[i]]
             if accelerations is not None:

@@ -2,11 +2,9 @@
 hostile goals while a goal runs, and the executor answering while a long goal is planned. Node
 and test in separate processes (conftest.py)."""
 
-import os
 import time
 
 import numpy as np
-import pytest
 from test_node import assert_no_jump, limits, settle
 from test_node_cartesian import line_goal
 
@@ -14,6 +12,7 @@ from trajectory_server.cartesian import tip_pose
 from trajectory_server.client import FINAL_EVENTS
 from trajectory_server.errors import REASONS
 from trajectory_server.interpolation import plan
+from trajectory_server.messages import duration_message, stamp_ns
 from trajectory_server.robot import load_robot
 
 PANDA = load_robot("panda")
@@ -170,7 +169,7 @@ def test_hostile_goals_are_rejected_while_a_goal_runs(ros, harness, server):
     v_max, a_max = limits(h)
     expected = plan(np.array([start_q[[2]], [0.4], [-0.4]]), [0, 8, 16], method="quintic",
                     max_velocity=v_max[[2]], max_acceleration=a_max[[2]])
-    origin = plan_msg.header.stamp.sec * 10**9 + plan_msg.header.stamp.nanosec
+    origin = stamp_ns(plan_msg.header.stamp)
     t, q, qd = h.arrays(origin_ns=origin, since=0.0)
     t, q = t[t <= 16.0], q[t <= 16.0]
     np.testing.assert_allclose(q[:, 2], expected.sample(t)[0][:, 0], atol=1e-9)
@@ -195,8 +194,7 @@ def test_the_executor_answers_while_a_long_goal_is_planned(harness):
         t.translation.x, t.translation.y = float(p0[0]), float(p0[1])
         t.translation.z = float(p0[2] + step[2] * i)
         t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = (float(x) for x in quat0)
-        ns = i * 5_000_000
-        point.time_from_start.sec, point.time_from_start.nanosec = ns // 10**9, ns % 10**9
+        point.time_from_start = duration_message(i * 0.005)
         points.append(point)
     goal.points = points
     tag = h.client.publish(goal)

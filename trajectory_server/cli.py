@@ -148,10 +148,9 @@ def _plot(parser, args):
 
 
 def _goal_from_arguments(parser, args):
-    from builtin_interfaces.msg import Duration
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from .messages import message_from_yaml
+    from .messages import duration_message, message_from_yaml
     if args.pose is not None:
         return _pose_goal(parser, args)
     if args.yaml is not None:
@@ -172,29 +171,28 @@ def _goal_from_arguments(parser, args):
         parser.error(f"send: {len(points)} points but {len(times)} times")
     goal = JointTrajectory(joint_names=[n.strip() for n in args.joints.split(",")])
     for positions, t in zip(points, times):
-        ns = round(t * 1e9)
-        goal.points.append(JointTrajectoryPoint(positions=positions, time_from_start=Duration(
-            sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+        goal.points.append(JointTrajectoryPoint(positions=positions,
+                                                time_from_start=duration_message(t)))
     return goal
 
 
 def _pose_goal(parser, args):
-    from builtin_interfaces.msg import Duration
     from geometry_msgs.msg import Quaternion, Transform, Vector3
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    from .messages import duration_message
     if args.joints or args.positions or args.times or args.yaml:
         parser.error("send: --pose goes without --joints/--positions/--times/--yaml")
     try:
         x, y, z, qx, qy, qz, qw = (float(v) for v in args.pose.split(","))
     except ValueError:
         parser.error(f"send --pose: expected 7 numbers x,y,z,qx,qy,qz,qw, got {args.pose!r}")
-    ns = round(args.time * 1e9)
     goal = MultiDOFJointTrajectory()
     goal.header.frame_id = args.frame
     goal.points = [MultiDOFJointTrajectoryPoint(
         transforms=[Transform(translation=Vector3(x=x, y=y, z=z),
                               rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))],
-        time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))]
+        time_from_start=duration_message(args.time))]
     return goal
 
 

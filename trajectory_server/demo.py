@@ -102,7 +102,6 @@ def _verify(path, out_dir, goals_ok, machine):
 
 
 def _sequence(rclpy, rate_hz):
-    from builtin_interfaces.msg import Duration
     from rcl_interfaces.srv import GetParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -110,14 +109,15 @@ def _sequence(rclpy, rate_hz):
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from .client import GoalClient
+    from .messages import duration_message, stamp_ns
 
     node = rclpy.create_node("trajectory_server_demo")
     setpoints = []  # the follower: what a controller would receive
     tracking = []   # |measured - setpoint| per joint, when the measured state comes in
 
     def follow(msg):
-        setpoints.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-                          list(msg.position), list(msg.velocity)))
+        setpoints.append((stamp_ns(msg.header.stamp), list(msg.position),
+                          list(msg.velocity)))
 
     def measured(msg):
         if setpoints and list(msg.name) == names:
@@ -149,9 +149,8 @@ def _sequence(rclpy, rate_hz):
     def goal(joints, points, times=None):
         msg = JointTrajectory(joint_names=joints)
         for i, positions in enumerate(points):
-            ns = round((times[i] if times else 0.0) * 1e9)
-            msg.points.append(JointTrajectoryPoint(positions=positions, time_from_start=Duration(
-                sec=ns // 10**9, nanosec=ns % 10**9)))
+            msg.points.append(JointTrajectoryPoint(positions=positions, time_from_start=(
+                duration_message(times[i] if times else 0.0))))
         return msg
 
     reply = call(get_parameters, GetParameters.Request(names=["max_velocity", "max_acceleration",

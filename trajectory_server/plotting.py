@@ -6,6 +6,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after choosing the headless backend)
 import numpy as np  # noqa: E402
 
+from .messages import key_values, stamp_ns  # noqa: E402
+
 
 def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=None,
                   max_velocity=None, max_acceleration=None, extra_rows=()):
@@ -47,14 +49,14 @@ def plot_recording(recording, path):
     if not setpoints:
         raise ValueError(f"{recording.path}: no setpoints recorded")
     messages = [m.message for m in setpoints]
-    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in messages])
+    stamps = np.array([stamp_ns(m.header.stamp) for m in messages])
     t = (stamps - stamps[0]) * 1e-9
     q = np.array([m.position for m in messages])
     qd = np.array([m.velocity for m in messages])
     qdd = np.gradient(qd, t, axis=0) if len(t) > 1 else np.zeros_like(qd)
     starts = []
     for m in recording.on("/status"):
-        values = {kv.key: kv.value for kv in m.message.values}
+        values = key_values(m.message)
         if values.get("event") == "accepted" and values.get("start"):
             starts.append(float(values["start"]) - stamps[0] * 1e-9)
     parameters = recording.parameters
@@ -85,8 +87,7 @@ def _tracking_rows(recording, messages, stamps, q):
         state = m.message
         if not set(names) <= set(state.name):
             continue
-        at = np.searchsorted(stamps, state.header.stamp.sec * 10**9 + state.header.stamp.nanosec,
-                             side="right") - 1
+        at = np.searchsorted(stamps, stamp_ns(state.header.stamp), side="right") - 1
         if at >= 0:
             order = [list(state.name).index(n) for n in names]
             error[at] = np.array(state.position)[order] - q[at]
