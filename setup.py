@@ -7,7 +7,9 @@ package_name = "trajectory_server"
 setup(
     name=package_name,
     version="0.1.0",
-    packages=find_packages(exclude=["test", "bench"]),
+    # interfaces/ holds control_msgs definitions that only run.py builds (into a pip venv); a ROS
+    # install has the real control_msgs, which they must not shadow.
+    packages=find_packages(exclude=["test", "bench", "interfaces", "interfaces.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

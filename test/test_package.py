@@ -18,7 +18,8 @@ def test_package_xml_is_format_3_and_declares_runtime_dependencies():
     assert root.findtext("name") == "trajectory_server"
     assert root.find("export/build_type").text == "ament_python"
     depends = {e.text for e in root.iter("exec_depend")}
-    assert {"rclpy", "sensor_msgs", "trajectory_msgs", "python3-numpy", "python3-scipy"} <= depends
+    assert {"rclpy", "sensor_msgs", "trajectory_msgs", "control_msgs", "python3-numpy",
+            "python3-scipy"} <= depends
     assert (ROOT / "resource" / "trajectory_server").exists()
 
 
@@ -31,6 +32,14 @@ def test_colcon_builds_the_package_and_the_executable_starts(tmp_path, ros):
     build = subprocess.run([str(colcon), "build", "--base-paths", "src"], cwd=workspace,
                            capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stdout + build.stderr
+    # Our control_msgs definitions (for pip venvs) stay out, even where colcon is pointed at
+    # them (COLCON_IGNORE): a ROS install's control_msgs wins.
+    for base, found in (("src", ["trajectory_server"]), ("src/trajectory_server/interfaces", [])):
+        listed = subprocess.run([str(colcon), "list", "--names-only", "--base-paths", base],
+                                cwd=workspace, capture_output=True, text=True, timeout=120,
+                                check=False)
+        assert listed.stdout.split() == found, listed.stdout + listed.stderr
+    assert not (workspace / "install" / "control_msgs").exists()
     install = workspace / "install" / "trajectory_server"
     executable = install / "lib" / "trajectory_server" / "trajectory_server"
     assert executable.exists()
@@ -38,6 +47,7 @@ def test_colcon_builds_the_package_and_the_executable_starts(tmp_path, ros):
     assert (install / "share" / "ament_index" / "resource_index" / "packages"
             / "trajectory_server").exists()
     site = next(install.glob("lib/python3*/site-packages"))
+    assert not list(install.rglob("control_msgs*")), "interfaces/ must not be installed"
     env = dict(os.environ, PYTHONPATH=str(site))
     started = subprocess.run([sys.executable, str(executable), "--help"], cwd=tmp_path, env=env,
                              capture_output=True, text=True, timeout=120)
