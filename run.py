@@ -234,8 +234,9 @@ def ensure_control_msgs():
                          chosen, headers)
     if CONTROL_STAMP.exists() and CONTROL_STAMP.read_text() == wanted:
         return
+    # Without the headers nothing is built, so the system's compiler is advised over zig too.
     lacking = [(what, package) for what, package, absent in (
-        ("C/C++ compiler", "build-essential", chosen == "none"),
+        ("C/C++ compiler", "build-essential", chosen == "none" or chosen == "zig" and not headers),
         ("Python headers (Python.h)", "python3-dev", not headers)) if absent]
     if lacking:
         remove_previous_control_msgs()
