@@ -30,7 +30,7 @@ def _load():
             check_for_type_support(interface)
     # Whatever stops it (not installed, a type support library that does not load, an older
     # control_msgs without one of the types) means the same: serve without it, and say why.
-    except Exception as error:
+    except Exception as error:  # noqa: BLE001
         reason = f"{type(error).__name__}: {error}".strip().replace("\n", " ")
         return (None,) * 5, f"control_msgs cannot be used ({reason}); {INSTALL}"
     return interfaces, None
