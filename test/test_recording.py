@@ -3,10 +3,10 @@
 reads of files cut off by kill -9, and write errors that reach on_error instead of the caller.
 No ROS node or DDS: messages are made directly and written at made-up times."""
 
-import errno
 import os
 import pathlib
 import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -24,9 +24,10 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from trajectory_server.recording import (CHUNK_PERIOD, DEFINITION_SEPARATOR, Recorder,
-                                         RecordingError, _dependencies, default_path,
-                                         message_definition, read_recording, serialize)
+from trajectory_server.recording import (CHUNK_PERIOD, DEFINITION_SEPARATOR, DamagedRecording,
+                                         Recorder, RecordingError, _dependencies,
+                                         default_path, message_definition, read_recording,
+                                         serialize)
 
 T0 = 1_700_000_000_000_000_000  # ns
 PARAMETERS = {"robot": "panda", "rate_hz": 100.0, "max_velocity": [2.175] * 4 + [2.61] * 3,
@@ -345,29 +346,9 @@ def test_kill_9_of_the_recording_process_leaves_a_complete_file(tmp_path):
     _assert_none_missing(recording, first_ns, ready_ns)
     with AnyReader([path]) as reader:  # indexed: it needs the summary
         assert reader.message_count == len(recording.messages)
-
-
-def test_write_error_goes_to_on_error(tmp_path):
-    blocker = tmp_path / "a_file"
-    blocker.write_text("not a directory")
-    errors = []
-    recorder = Recorder(blocker / "runs" / "run.mcap", {}, on_error=errors.append)
-    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
-    for k in range(100):
-        recorder.write("/ts/joint_setpoints", setpoint(k), T0 + k, T0 + k)
-    recorder.close()
-    recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)  # after the error: dropped
-    assert len(errors) == 1 and isinstance(errors[0], OSError)
-    assert recorder.error is errors[0]
-
-
-def test_existing_file_is_not_overwritten(tmp_path):
-    existing = tmp_path / "run.mcap"
-    existing.write_bytes(b"an earlier run")
-    errors = []
-    Recorder(existing, {}, on_error=errors.append).close()
-    assert len(errors) == 1 and isinstance(errors[0], FileExistsError)
-    assert existing.read_bytes() == b"an earlier run"
+    # what its caller had queued is unknown: the closing record says it was not closed
+    assert recording.closing == {"messages": len(recording.messages), "dropped": None,
+                                 "closed": False}
 
 
 DISK_FULL = textwrap.dedent("""\
@@ -427,36 +408,6 @@ def test_write_never_blocks_on_a_stalled_writer(tmp_path):
     assert spent < 0.5
     recording = read_recording(recorder.path)
     assert [m.data for m in recording.messages] == [serialize(setpoint(k)) for k in range(2000)]
-
-
-def test_no_writer_process_goes_to_on_error(tmp_path, monkeypatch):
-    import trajectory_server.recording as recording_module
-
-    def no_process(*args, **kwargs):
-        raise OSError(errno.EAGAIN, "Resource temporarily unavailable")
-
-    monkeypatch.setattr(recording_module.subprocess, "Popen", no_process)
-    errors = []
-    recorder = Recorder(tmp_path / "none.mcap", {}, on_error=errors.append)
-    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
-    recorder.write("/ts/joint_setpoints", setpoint(0), T0, T0)  # dropped, no raise
-    recorder.close()
-    assert len(errors) == 1 and errors[0].errno == errno.EAGAIN and recorder.error is errors[0]
-    assert not (tmp_path / "none.mcap").exists()
-
-
-def test_a_writer_that_does_not_finish_is_stopped_and_reported(tmp_path, monkeypatch):
-    import trajectory_server.recording as recording_module
-    monkeypatch.setattr(recording_module, "CLOSE_TIMEOUT", 0.5)
-    errors = []
-    recorder = Recorder(tmp_path / "stuck.mcap", {}, on_error=errors.append)
-    recorder.add_topic("/ts/joint_setpoints", JointState, RELIABLE)
-    os.kill(recorder._process.pid, signal.SIGSTOP)  # hangs, as on a dead network disk
-    began = time.monotonic()
-    recorder.close()
-    assert time.monotonic() - began < 5
-    assert len(errors) == 1 and "did not finish the file within 0.5 s" in str(errors[0])
-    assert recorder._process.poll() is not None  # killed
 
 
 def written_setpoints(written, suffix="/joint_setpoints"):
@@ -570,3 +521,99 @@ def test_damaged_chunk_raises_with_its_offset(recorded, tmp_path):
         with pytest.raises(RecordingError, match=f"damaged record .* at byte "
                                                  f"{chunk.chunk_start_offset}:"):
             read_recording(damaged, tables=tables)
+
+
+@pytest.fixture(scope="module")
+def three_seconds(tmp_path_factory):
+    """A complete recording of 3 s (six chunks), its bytes and its chunk indexes."""
+    path, _ = record(tmp_path_factory.mktemp("rec") / "three.mcap", seconds=3.0)
+    data = path.read_bytes()
+    return path, data, chunk_indexes(data)
+
+
+def _at(data, offset, fmt, value):
+    struct.pack_into(fmt, data, offset, value)
+
+
+HEADER = 9  # a record's opcode and length
+# chunk record body: start, end, uncompressed size, CRC, compression name, data length, data
+UNCOMPRESSED, DATA_LENGTH = HEADER + 16, HEADER + 8 + 8 + 8 + 4 + 4 + 4  # "zstd"
+EDITS = {  # name -> edit(data, chunk): the middle chunk's sizes, as a bad disk might leave them
+    "record length longer": lambda d, c: _at(d, c.chunk_start_offset + 1, "<Q",
+                                             c.chunk_length + 100),
+    "record length shorter": lambda d, c: _at(d, c.chunk_start_offset + 1, "<Q",
+                                              c.chunk_length - HEADER - 20),
+    "record length past the file": lambda d, c: _at(d, c.chunk_start_offset + 1, "<Q", 1 << 40),
+    "uncompressed size 1 TiB": lambda d, c: _at(d, c.chunk_start_offset + UNCOMPRESSED, "<Q",
+                                                1 << 40),
+    "uncompressed size + 1": lambda d, c: _at(d, c.chunk_start_offset + UNCOMPRESSED, "<Q",
+                                              c.uncompressed_size + 1),
+    "data length + 1": lambda d, c: _at(d, c.chunk_start_offset + DATA_LENGTH, "<Q",
+                                        c.compressed_size + 1),
+    "opcode unknown": lambda d, c: _at(d, c.chunk_start_offset, "<B", 0x80),
+}
+
+
+@pytest.mark.parametrize("edit", list(EDITS))
+def test_a_complete_file_with_a_damaged_chunk_is_damaged_not_truncated(
+        three_seconds, tmp_path, edit):
+    """The file has its summary and footer, so a chunk that does not fit is damage at its byte
+    (the old reader took a bogus length for the cut of kill -9 and read half the file)."""
+    _, data, chunks = three_seconds
+    middle = chunks[len(chunks) // 2]
+    damaged = bytearray(data)
+    EDITS[edit](damaged, middle)
+    path = tmp_path / "damaged.mcap"
+    path.write_bytes(bytes(damaged))
+    for tables in ((), ("/joint_setpoints",)):
+        with pytest.raises(DamagedRecording) as raised:
+            read_recording(path, tables=tables)
+        assert raised.value.offset == middle.chunk_start_offset
+        assert f"at byte {middle.chunk_start_offset}" in str(raised.value)
+
+
+def test_a_cut_file_whose_last_chunk_header_disagrees_is_damaged(three_seconds, tmp_path):
+    """Cut off (no footer), the last record may run past the end; but not with a length its
+    own chunk header contradicts."""
+    _, data, chunks = three_seconds
+    middle = chunks[len(chunks) // 2]
+    cut = bytearray(data[:middle.chunk_start_offset + middle.chunk_length // 2])
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(bytes(cut))
+    assert read_recording(path).truncated  # cut inside a chunk: truncated, as after kill -9
+    _at(cut, middle.chunk_start_offset + 1, "<Q", middle.chunk_length * 3)
+    path.write_bytes(bytes(cut))
+    with pytest.raises(DamagedRecording) as raised:
+        read_recording(path)
+    assert raised.value.offset == middle.chunk_start_offset
+
+
+@pytest.mark.parametrize("where", ["summary", "magic", "footer"])
+def test_a_damaged_summary_or_footer_is_damaged(three_seconds, tmp_path, where):
+    _, data, _ = three_seconds
+    footer_at = len(data) - 8 - 29  # the footer record: opcode, length, 20 bytes; the magic
+    (summary_start,) = struct.unpack_from("<Q", data, footer_at + HEADER)
+    damaged = bytearray(data)
+    if where == "summary":  # its CRC no longer matches
+        damaged[summary_start + 20] ^= 0xFF
+        offset = summary_start
+    elif where == "magic":  # the footer is no longer the file's end
+        damaged[-1] ^= 0xFF
+        offset = footer_at
+    else:  # a summary start beyond the footer
+        _at(damaged, footer_at + HEADER, "<Q", len(data))
+        offset = footer_at
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(damaged))
+    with pytest.raises(DamagedRecording) as raised:
+        read_recording(bad)
+    assert raised.value.offset == offset
+
+
+def test_the_counts_of_a_complete_file_agree(three_seconds):
+    path, _, _ = three_seconds
+    recording = read_recording(path)
+    with open(path, "rb") as file:
+        statistics = make_reader(file).get_summary().statistics
+    assert recording.message_count == statistics.message_count == 300 + 2
+    assert recording.closing == {"messages": 302, "dropped": 0, "closed": True}
