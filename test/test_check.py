@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 import trajectory_server.check as check_module
-from trajectory_server.check import SETPOINTS, _setpoint_arrays, check, main
+from trajectory_server.check import SETPOINTS, _Setpoints, check, main
 from trajectory_server.interpolation import plan, stop
 from trajectory_server.recording import Recorder, read_recording
 
@@ -355,18 +355,28 @@ def test_per_joint_overrides(clean, capsys):
 
 
 @pytest.mark.parametrize("frame_id", ["", "base_link"])
-def test_setpoint_arrays_are_the_values_written(tmp_path, frame_id):
+@pytest.mark.parametrize("cut", [False, True])
+def test_setpoint_arrays_are_the_values_written(tmp_path, frame_id, cut):
     """Block by block (statuses and plans split the setpoints into many blocks), and message
-    by message when setpoint 40 has another layout."""
+    by message when setpoint 40 has another layout; in columns the summary's count reserves,
+    or (a cut file has no summary) that grow as they fill."""
     run = clean_run()
     written = [run.events[i] for i in run.setpoint_events()]
     written[40][1].header.frame_id = frame_id
-    table = read_recording(run.write(tmp_path / "run.mcap"), tables=(SETPOINTS,)) \
-        .tables[SETPOINTS]
+    path = run.write(tmp_path / "run.mcap")
+    if cut:
+        data = path.read_bytes()
+        last = make_reader(io.BytesIO(data)).get_summary().chunk_indexes[-1]
+        path.write_bytes(data[:last.chunk_start_offset + 10])
+    table = read_recording(path, tables=(SETPOINTS,)).tables[SETPOINTS]
     assert len(table.blocks) > 10
     assert len({block.data.shape[1] for block in table.blocks}) == (2 if frame_id else 1)
-    stamps, log_times, q, qd, joints = _setpoint_arrays(table)
-    assert joints == JOINTS
+    setpoints = _Setpoints()
+    read_recording(path, tables={SETPOINTS: setpoints})
+    stamps, log_times, q, qd = setpoints.columns()
+    assert setpoints.joints == JOINTS and len(stamps) == len(table)
+    assert setpoints.capacity == len(written) if not cut else 0 < len(table) < len(written)
+    written = written[:len(table)]
     assert stamps.tolist() == [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
                                for _, m, _ in written]
     assert log_times.tolist() == [log for _, _, log in written]
@@ -392,3 +402,41 @@ def test_segments_give_the_report_of_one_pass(tmp_path, monkeypatch):
     for size in (1, 2, 3, 7, 50):
         monkeypatch.setattr(check_module, "MOTION_SEGMENT", size)
         assert check(path, {"max_acceleration": 9.0}).to_dict() == one_pass
+
+
+def middle_chunk(data):
+    chunks = make_reader(io.BytesIO(data)).get_summary().chunk_indexes
+    return chunks[len(chunks) // 2]
+
+
+@pytest.mark.parametrize("field, offset, value", [
+    ("record length", 1, lambda c: c.chunk_length * 2),  # the old check: "truncated", PASS
+    ("uncompressed size", 9 + 16, lambda c: 1 << 40)])   # the old check: PASS, no remark
+def test_a_complete_file_with_a_damaged_chunk_cannot_be_checked(clean, tmp_path, capsys,
+                                                                 field, offset, value):
+    data = bytearray(clean.read_bytes())
+    chunk = middle_chunk(bytes(data))
+    at = chunk.chunk_start_offset + offset
+    data[at:at + 8] = value(chunk).to_bytes(8, "little")
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data))
+    assert main([str(damaged)]) == 2
+    err = capsys.readouterr().err
+    assert "damaged" in err and f"at byte {chunk.chunk_start_offset}" in err
+    assert "Traceback" not in err and "TRUNCATED" not in err
+
+
+def test_messages_the_recorder_dropped_fail_the_check(clean, tmp_path, capsys):
+    """The closing record says 3 messages were dropped (its "0" edited: a record outside the
+    chunks, so nothing else changes): the run is not all in the file, a violation."""
+    data = clean.read_bytes()
+    zero = b"\x07\x00\x00\x00dropped\x01\x00\x00\x000"
+    assert data.count(zero) == 1
+    edited = tmp_path / "dropped.mcap"
+    edited.write_bytes(data.replace(zero, zero[:-1] + b"3"))
+    report = check(edited)
+    assert report.passed is False and [c.name for c in report.checks if not c.passed] == [
+        "no messages dropped by the recorder"]
+    assert "3 of" in report.checks[0].detail
+    assert main([str(edited)]) == 1
+    assert [c for c in check(clean).checks if c.name.startswith("no messages dropped")][0].passed

@@ -6,6 +6,8 @@ goal_position_tolerance); options override them. The checks, on the setpoints
 (`.../joint_setpoints`, sensor_msgs/JointState; time = header.stamp) and the goals (`.../status`,
 `.../planned_trajectory`):
 
+* the file itself: read_recording refuses a damaged one (exit 2, with the byte offset), and
+  messages the recorder dropped (its closing record says how many) are a violation;
 * stamps strictly increasing;
 * the rate: ticks on the grid first stamp + k/rate_hz, no missed ticks (gaps in k);
 * position continuity: no step above max_velocity * dt + POSITION_TOLERANCE (dt from the stamps,
@@ -30,6 +32,7 @@ import math
 import sys
 from dataclasses import asdict, dataclass, field
 from decimal import Decimal, InvalidOperation
+from typing import NamedTuple
 
 import numpy as np
 
@@ -233,17 +236,17 @@ def _limits(parameters, overrides, joints, stamps_ns, notes):
     return vmax, amax, float(tolerance), float(rate_hz)
 
 
-def _setpoint_arrays(table):
-    """Stamps (K,) ns, log times (K,) ns, positions (K, J), velocities (K, J) or None, and
-    the joint names, from a Table of setpoints. Decoded block by block from the CDR bytes when
-    every setpoint has the layout of the first (the node's always do), else message by
-    message."""
-    first = table.blocks[0].message(0).message
-    joints = list(first.name)
-    arrays = _same_layout_arrays(table.blocks, first)
-    if arrays is None:
-        arrays = _decoded_arrays(table.messages(), joints)
-    return (arrays[0], table.log_time, *arrays[1:], joints)
+class _Layout(NamedTuple):
+    """Where a JointState's fields lie in its CDR bytes, from one message: its size; the bytes
+    from `start` on that every row of this layout repeats (frame_id, the names: `reference`,
+    where `mask` is 0xFF; the padding between them is not compared, rclpy leaves it
+    uninitialised); the positions and velocities: (offset of the count, count, offset of the
+    doubles) each."""
+    size: int
+    start: int
+    reference: np.ndarray
+    mask: np.ndarray
+    sequences: tuple
 
 
 def _aligned(offset, size):
@@ -252,14 +255,10 @@ def _aligned(offset, size):
     return CDR_HEADER + -(-(offset - CDR_HEADER) // size) * size
 
 
-def _same_layout_arrays(blocks, first):
-    """(stamps, positions, velocities or None) straight from the CDR bytes of JointStates, or
-    None unless all are little-endian CDR of the first's size with its frame_id, names and
-    sequence lengths (the padding between fields is not compared: rclpy leaves it
-    uninitialised)."""
-    reference = blocks[0].data[0]
-    if bytes(reference[:2]) != b"\x00\x01" or any(b.data.shape[1] != len(reference)
-                                                  for b in blocks):
+def _layout(first, row):
+    """The _Layout of the JointState `first`, whose CDR bytes are `row`; None unless they are
+    little-endian CDR."""
+    if bytes(row[:2]) != b"\x00\x01":
         return None
     spans, at = [], CDR_HEADER + 8  # after header.stamp
     for text in [first.header.frame_id, None, *first.name]:  # None: the names' count
@@ -268,58 +267,117 @@ def _same_layout_arrays(blocks, first):
         spans.append(np.arange(at, end))
         at = end
     fixed = np.concatenate(spans)
-    sequences = []  # (offset of the count, count, offset of the doubles): position, velocity
+    repeated = int(fixed[0])
+    mask = np.zeros(int(fixed[-1]) + 1 - repeated, np.uint8)
+    mask[fixed - repeated] = 0xFF
+    sequences = []
     for count in (len(first.name), len(first.velocity)):
         at = _aligned(at, 4)
         start = _aligned(at + 4, 8) if count else at + 4
         sequences.append((at, count, start))
         at = start + 8 * count
-    decoded = [_block_arrays(b.data, reference[fixed], fixed, sequences) for b in blocks]
-    if any(d is None for d in decoded):
-        return None
-    stamps, positions, velocities = (np.concatenate(column) for column in zip(*decoded))
-    return stamps, positions, velocities if len(first.velocity) == len(first.name) else None
+    return _Layout(len(row), repeated, row[repeated:repeated + len(mask)] & mask, mask,
+                   tuple(sequences))
 
 
-def _block_arrays(raw, reference, fixed, sequences):
-    """(stamps, positions, velocities) of one block of CDR rows, or None unless every row has
-    the `reference` bytes at the `fixed` offsets and the counts of `sequences`."""
-    if not (raw[:, fixed] == reference).all():
-        return None
+class _Setpoints:
+    """The setpoints as columns, filled block by block as read_recording reads (it stands in
+    for a Table), so that each chunk's CDR bytes are let go once its rows are decoded: an hour
+    at 1 kHz then takes the columns (~0.5 GB) rather than every chunk as well (~2 GB, and this
+    kind of VM spends seconds per GB a process touches the first time). Rows of the first
+    setpoint's layout (the node's always are) are decoded straight from the bytes, others
+    message by message."""
 
-    def columns(start, count, dtype):
-        return np.ascontiguousarray(raw[:, start:start + count * np.dtype(dtype).itemsize]) \
-            .view(dtype)
+    def __init__(self):
+        self.count, self.capacity, self.reserved = 0, 0, 0
+        self.topic = self.joints = self.layout = None
+        self.stamps = self.log_time = self.positions = self.velocities = None
+        self.has_velocity = True
+        self.problem = None  # a CheckError met while reading, for check to raise afterwards
 
-    arrays = []
-    for at, count, start in sequences:
-        if (columns(at, 1, "<u4") != count).any():
-            return None
-        arrays.append(columns(start, count, "<f8"))
-    stamps = columns(4, 1, "<i4")[:, 0].astype(np.int64) * 1_000_000_000 + \
-        columns(8, 1, "<u4")[:, 0]
-    return stamps, *arrays
+    def __len__(self):
+        return self.count
 
+    def reserve(self, count):
+        self.reserved = count
 
-def _decoded_arrays(messages, joints):
-    """(stamps, positions, velocities or None) from the decoded messages."""
-    stamps = np.empty(len(messages), dtype=np.int64)
-    positions = np.empty((len(messages), len(joints)))
-    velocities = np.empty((len(messages), len(joints)))
-    has_velocity = True
-    for i, recorded in enumerate(messages):
-        msg = recorded.message
-        if list(msg.name) != joints or len(msg.position) != len(joints):
-            raise CheckError(f"setpoint {i} (log time {recorded.log_time} ns) has joints "
-                             f"{list(msg.name)} and {len(msg.position)} positions; the first "
-                             f"had {joints}")
-        stamps[i] = _stamp_ns(msg.header.stamp)
-        positions[i] = msg.position
-        if len(msg.velocity) == len(joints):
-            velocities[i] = msg.velocity
-        else:
-            has_velocity = False
-    return stamps, positions, velocities if has_velocity else None
+    def add(self, block):
+        if self.problem is not None:
+            return
+        if self.joints is None:
+            first = block.message(0).message
+            self.topic, self.joints = block.topic, list(first.name)
+            self.layout = _layout(first, block.data[0])
+            self.has_velocity = len(first.velocity) == len(first.name)
+        rows = slice(self.count, self.count + len(block.data))
+        self._room(rows.stop)
+        self.log_time[rows] = block.log_time
+        if not self._from_bytes(block.data, rows):
+            self._decode(block, rows)
+        self.count = rows.stop
+
+    def columns(self):
+        """Stamps (K,) ns, log times (K,) ns, positions (K, J), velocities (K, J) or None."""
+        k = self.count
+        return (self.stamps[:k], self.log_time[:k], self.positions[:k],
+                self.velocities[:k] if self.has_velocity else None)
+
+    def _room(self, rows):
+        """Columns for `rows` setpoints: as many as reserved at first (np.empty only reserves
+        the memory: rows never filled are never touched), twice as many when they run out."""
+        if rows <= self.capacity:
+            return
+        capacity = max(rows, self.reserved, 2 * self.capacity)
+        joints = len(self.joints)
+        for name, shape in (("stamps", ()), ("log_time", ()), ("positions", (joints,)),
+                            ("velocities", (joints,))):
+            column = np.empty((capacity, *shape), np.int64 if not shape else float)
+            if self.capacity:
+                column[:self.count] = getattr(self, name)[:self.count]
+            setattr(self, name, column)
+        self.capacity = capacity
+
+    def _from_bytes(self, raw, rows):
+        """Fill `rows` from a block of CDR rows of the first setpoint's layout; False (nothing
+        filled) unless every row has its size, fixed bytes and sequence counts."""
+        layout = self.layout
+        if layout is None or raw.shape[1] != layout.size:
+            return False
+        repeated = raw[:, layout.start:layout.start + len(layout.mask)]
+        if ((repeated ^ layout.reference) & layout.mask).any():
+            return False
+
+        def columns(start, count, dtype):
+            return raw[:, start:start + count * np.dtype(dtype).itemsize].view(dtype)
+
+        if any((columns(at, 1, "<u4") != count).any() for at, count, _ in layout.sequences):
+            return False
+        self.stamps[rows] = columns(4, 1, "<i4")[:, 0]
+        self.stamps[rows] *= 1_000_000_000
+        self.stamps[rows] += columns(8, 1, "<u4")[:, 0]
+        (_, joints, positions), (_, _, velocities) = layout.sequences
+        self.positions[rows] = columns(positions, joints, "<f8")
+        if self.has_velocity:
+            self.velocities[rows] = columns(velocities, joints, "<f8")
+        return True
+
+    def _decode(self, block, rows):
+        """Fill `rows` message by message (a CheckError for joints other than the first's)."""
+        for i, k in enumerate(range(rows.start, rows.stop)):
+            recorded = block.message(i)
+            msg = recorded.message
+            if list(msg.name) != self.joints or len(msg.position) != len(self.joints):
+                self.problem = CheckError(
+                    f"setpoint {k} (log time {recorded.log_time} ns) has joints "
+                    f"{list(msg.name)} and {len(msg.position)} positions; the first had "
+                    f"{self.joints}")
+                return
+            self.stamps[k] = _stamp_ns(msg.header.stamp)
+            self.positions[k] = msg.position
+            if len(msg.velocity) == len(self.joints):
+                self.velocities[k] = msg.velocity
+            else:
+                self.has_velocity = False
 
 
 def check(path, overrides=None):
@@ -330,22 +388,26 @@ def check(path, overrides=None):
     MachineWatch beside the node missed ticks too: the ticks the stream missed inside one (give
     or take a period) are the machine's, reported but not counted against max_missed_ticks."""
     overrides = dict(overrides or {})
-    recording = read_recording(path, topics=(STATUS, PLANS), tables=(SETPOINTS,))
-    setpoints = recording.tables[SETPOINTS]
+    setpoints = _Setpoints()
+    recording = read_recording(path, topics=(STATUS, PLANS), tables={SETPOINTS: setpoints})
+    if setpoints.problem is not None:
+        raise setpoints.problem
     if not len(setpoints):
         where = " before its first complete chunk" if recording.truncated else ""
         raise CheckError(f"{path}: no setpoints (a topic ending in {SETPOINTS}, "
                          f"sensor_msgs/msg/JointState) in the recording{where}")
-    stamps, log_times, q, qd, joints = _setpoint_arrays(setpoints)
+    stamps, log_times, q, qd = setpoints.columns()
+    joints = setpoints.joints
     notes = []
     vmax, amax, goal_tolerance, rate_hz = _limits(recording.parameters, overrides, joints,
                                                   stamps, notes)
     origin = int(stamps[0])
-    report = Report(str(path), recording.truncated, setpoints.blocks[0].topic, joints, len(stamps),
+    report = Report(str(path), recording.truncated, setpoints.topic, joints, len(stamps),
                     (int(stamps[-1]) - origin) * 1e-9,
                     {"max_velocity": vmax.tolist(), "max_acceleration": amax.tolist(),
                      "goal_position_tolerance": goal_tolerance, "rate_hz": rate_hz},
                     {}, {}, notes=notes)
+    _recorder_check(recording.closing, report)
     increasing = np.diff(stamps) > 0
     detail = ""
     if not increasing.all():
@@ -362,6 +424,22 @@ def check(path, overrides=None):
     _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report)
     report.checks.append(goals)
     return report
+
+
+def _recorder_check(closing, report):
+    """From the recorder's closing record: messages it dropped (its writer fell behind) are a
+    violation, since the run is not all in the file; a recorder that was not closed (its node
+    killed) is a note. Files without the record (other writers, cut off) get neither."""
+    if closing is None:
+        return
+    if not closing["closed"]:
+        report.notes.append("the recorder was not closed (its node ended without closing it, "
+                            "e.g. kill -9): messages of its last moments may be missing")
+    dropped = closing["dropped"] or 0
+    report.checks.append(Check(
+        "no messages dropped by the recorder", dropped == 0,
+        f"{dropped} of {closing['messages'] + dropped} messages dropped: the recording process "
+        f"fell behind" if dropped else f"{closing['messages']} messages written"))
 
 
 def _finite_check(stamps, q, qd, joints, origin):
@@ -391,22 +469,24 @@ def _rate(stamps, log_times, rate_hz, increasing, report, allowed_missed=0, mach
     gap_rows = np.flatnonzero(increasing & (dt_ns > 2 * period_ns + GRID_TOLERANCE_NS))
     missed = int(np.sum(np.maximum(steps[increasing] - 1, 0)))
     machine = _missed_inside(stamps[:-1][increasing], steps[increasing] - 1, period_ns,
-                             machine_stalls)
+                             machine_stalls) if machine_stalls else 0
     latency = (log_times - stamps) * 1e-9
     span = (int(stamps[-1]) - origin) * 1e-9
+    error_p50, error_p99 = np.percentile(errors, [50, 99]) if errors.size else (0.0, 0.0)
+    latency_p50, latency_p99 = np.percentile(latency, [50, 99])  # one partition each
     rate = {
         "rate_hz": rate_hz,
         "mean_hz": (len(stamps) - 1) / span if span > 0 else float("nan"),
-        "period_error_p50": float(np.percentile(errors, 50)) if errors.size else 0.0,
-        "period_error_p99": float(np.percentile(errors, 99)) if errors.size else 0.0,
+        "period_error_p50": float(error_p50),
+        "period_error_p99": float(error_p99),
         "period_error_max": float(errors.max()) if errors.size else 0.0,
         "off_grid_max": float(off_grid.max()) * 1e-9,
         "gaps": [{"t": (int(stamps[i]) - origin) * 1e-9, "length": float(dt_ns[i]) * 1e-9,
                   "missed_ticks": int(steps[i]) - 1} for i in gap_rows],
         "missed_ticks": missed,
         "machine_stall_ticks": machine,
-        "latency_p50": float(np.percentile(latency, 50)),
-        "latency_p99": float(np.percentile(latency, 99)),
+        "latency_p50": float(latency_p50),
+        "latency_p99": float(latency_p99),
         "latency_max": float(latency.max()),
     }
     bad_grid = off_grid > GRID_TOLERANCE_NS
@@ -468,12 +548,18 @@ def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
                          lambda i, j: f"{v[i, j]:.6g} rad/s > {vmax[j]:.6g}", v)
 
     every = np.flatnonzero(increasing)  # pairs (i, i+1) with time between
+    contiguous = len(every) == len(increasing)  # every pair: slices rather than gathers
     own = slice(MOTION_SEGMENT)         # a segment's own pairs, without the next one
     for a in range(0, len(every), MOTION_SEGMENT):
-        rows = every[a:a + MOTION_SEGMENT + 1]  # and the next pair, for second differences
-        dt = (stamps[rows + 1] - stamps[rows])[:, None] * 1e-9
-        difference = q[rows + 1] - q[rows]
-        start = stamps[rows]
+        if contiguous:  # a segment's pairs, and the next one for second differences
+            rows = slice(a, min(a + MOTION_SEGMENT + 1, len(every)))
+            after = slice(rows.start + 1, rows.stop + 1)
+        else:
+            rows = every[a:a + MOTION_SEGMENT + 1]
+            after = rows + 1
+        start, end = stamps[rows], stamps[after]
+        dt = (end - start)[:, None] * 1e-9
+        difference = q[after] - q[rows]
         step, pair_dt, pair_start = np.abs(difference[own]), dt[own], start[own]
         continuity.add(
             step - (vmax * pair_dt + POSITION_TOLERANCE), pair_start,
@@ -484,23 +570,27 @@ def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
         speeds.add(speed - (vlim + 2 * ROUNDING / pair_dt), pair_start,
                    lambda i, j: f"{speed[i, j]:.6g} rad/s > {vmax[j]:.6g}", speed)
         if qd is not None:
-            keep = ~_inside(pair_start, stamps[rows[own] + 1], linear)
-            acceleration = np.abs(qd[rows[own] + 1] - qd[rows[own]]) / pair_dt
-            kept = acceleration[keep]
+            keep = _outside(pair_start, end[own], linear)
+            acceleration = np.abs(qd[after][own] - qd[rows][own]) / pair_dt
+            kept = _kept(acceleration, keep)
             accelerations.add(
-                (acceleration - (alim + 2 * ROUNDING / pair_dt))[keep], pair_start[keep],
+                _kept(acceleration - (alim + 2 * ROUNDING / pair_dt), keep),
+                _kept(pair_start, keep),
                 lambda i, j: f"{kept[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", kept)
 
         # second divided differences over consecutive pairs (i-1, i), (i, i+1)
-        first = np.flatnonzero(np.diff(rows) == 1)
-        second = first + 1
+        if contiguous:
+            first, second = slice(0, len(start) - 1), slice(1, len(start))
+        else:
+            first = np.flatnonzero(np.diff(rows) == 1)
+            second = first + 1
         slope = difference / dt
         dt0, dt1 = dt[first], dt[second]
         curvature = np.abs(2 * (slope[second] - slope[first]) / (dt0 + dt1))
-        keep = ~_inside(start[first], stamps[rows[second] + 1], linear)
-        bent = curvature[keep]
-        curvatures.add((curvature - (alim + 4 * ROUNDING / (dt0 * dt1)))[keep],
-                       stamps[rows[second]][keep],
+        keep = _outside(start[first], end[second], linear)
+        bent = _kept(curvature, keep)
+        curvatures.add(_kept(curvature - (alim + 4 * ROUNDING / (dt0 * dt1)), keep),
+                       _kept(start[second], keep),
                        lambda i, j: f"{bent[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", bent)
 
     nan = np.full(len(joints), np.nan)
@@ -559,12 +649,20 @@ class _Limit:
                                        f"{(stamp - origin_ns) * 1e-9:.4f} s, {text}")
 
 
-def _inside(begin_ns, end_ns, windows):
-    """(K,) True where [begin, end] overlaps one of the (start, end) ns windows."""
+def _outside(begin_ns, end_ns, windows):
+    """(K,) True where [begin, end] overlaps none of the (start, end) ns windows; None (all)
+    without windows."""
+    if not windows:
+        return None
     hit = np.zeros(len(begin_ns), dtype=bool)
     for start, end in windows:
         hit |= (end_ns >= start) & (begin_ns <= end)
-    return hit
+    return ~hit
+
+
+def _kept(values, keep):
+    """The rows of `values` that `keep` (from _outside) keeps."""
+    return values if keep is None else values[keep]
 
 
 def _status_values(msg):
