@@ -38,7 +38,8 @@ def blends(positions, durations, acceleration, start_velocity=None):
     start_velocity (J,): the first blend starts from it instead of from rest (N >= 3; see below).
 
     Two knots (lecture, single segment): t_b = T/2 - sqrt(a^2 T^2 - 4 a |dq|) / (2a), the blends
-    taking the sign of dq, so that 75 -> 15 works as 15 -> 75 does.
+    taking the sign of dq, so that 75 -> 15 works as 15 -> 75 does; a^2 T^2 - 4 a |dq| below 0
+    by rounding alone (a relative 1e-12) is the triangular move, t_b = T/2.
     More knots (lecture, several segments):
       first:    a_1 = SGN(q_2 - q_1)|a|,  t_1 = t_d12 - sqrt(t_d12^2 - 2 (q_2 - q_1)/a_1),
                 v_12 = (q_2 - q_1) / (t_d12 - t_1/2),  t_12 = t_d12 - t_1 - t_2/2;
@@ -61,7 +62,12 @@ def blends(positions, durations, acceleration, start_velocity=None):
     with np.errstate(invalid="ignore", divide="ignore"):
         if n == 2:
             T, d = td[0], np.abs(dq[0])
-            tb = np.where(d > 0, T / 2 - np.sqrt(a * a * T * T - 4 * a * d) / (2 * a), 0.0)
+            reach = a * a * T * T
+            discriminant = reach - 4 * a * d
+            # Within rounding of 0 (T = 2 sqrt(|dq| / a), the triangular move that times from
+            # the limits give) the blends meet at T/2: t_b = T/2 exactly, not NaN.
+            np.copyto(discriminant, 0.0, where=(discriminant < 0) & (discriminant >= -1e-12 * reach))
+            tb = np.where(d > 0, T / 2 - np.sqrt(discriminant) / (2 * a), 0.0)
             sign = np.sign(dq[0])
             return Blends(accelerations=np.stack([sign * a, -sign * a]),
                           blend_times=np.stack([tb, tb]),
