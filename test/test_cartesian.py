@@ -179,7 +179,9 @@ def test_the_result_streams_like_a_joint_trajectory(panda):
     trajectory = plan_cartesian_goal(panda, None, panda.home, [goal], [2.0], sample_period=PERIOD)
     q, qd, _ = trajectory.sample(trajectory.times)
     np.testing.assert_array_equal(q, trajectory.positions)  # the IK solutions exactly
-    np.testing.assert_array_equal(qd, trajectory.velocities)
+    np.testing.assert_array_equal(qd[:-1], trajectory.velocities[:-1])
+    # At the end time, the Hermite cubic's end value (the plan's end state), 0 up to rounding.
+    np.testing.assert_allclose(qd[-1], trajectory.velocities[-1], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(trajectory.positions[0], panda.home)
     np.testing.assert_array_equal(trajectory.velocities[[0, -1]], 0.0)
     assert trajectory.duration == pytest.approx(2.0) and trajectory.time_scale == 1.0

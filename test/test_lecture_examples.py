@@ -22,12 +22,10 @@ def test_cubic_rest_to_rest_samples(t):
     q, qd, qdd = traj.sample([t])
     assert q[0, 0] == pytest.approx(15 + 20 * t**2 - 40 / 9 * t**3, abs=1e-12)
     assert qd[0, 0] == pytest.approx(40 * t - 40 / 3 * t**2, abs=1e-12)
-    if t < 3:
-        assert qdd[0, 0] == pytest.approx(40 - 80 / 3 * t, abs=1e-12)
-    else:  # from the duration on the joint holds: acceleration 0 (the polynomial ends at -40)
-        assert qdd[0, 0] == 0.0
-        breaks, coeffs = traj.polynomials(0)
-        assert 2 * coeffs[0, 2] + 6 * coeffs[0, 3] * 3 == pytest.approx(-40, abs=1e-12)
+    # At t = 3 too: sample(duration) is the plan's end state, -40 as the lecture's table says.
+    assert qdd[0, 0] == pytest.approx(40 - 80 / 3 * t, abs=1e-12)
+    q_after, qd_after, qdd_after = traj.sample([3.5])  # after the end: the hold, at rest
+    assert (q_after[0, 0], qd_after[0, 0], qdd_after[0, 0]) == (75.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("theta0, theta_v, theta_g, tf", [(15, 75, 15, 1.5), (10, 35, 25, 2.0),
@@ -146,7 +144,8 @@ def test_normalized_and_non_normalized_movement():
     assert free.duration == 5
     q, qd, _ = free.sample([1, 2, 3, 5])
     np.testing.assert_allclose(q, [[30, 40], [40, 50], [40, 60], [40, 80]])  # the lecture's table
-    np.testing.assert_allclose(qd[:, 0], [10, 0, 0, 0])
+    # At its arrival (t = 2) joint 0's end state as planned, the line's slope; then at rest.
+    np.testing.assert_allclose(qd[:, 0], [10, 10, 0, 0])
 
     together = plan([[20, 30], [40, 80]], method="linear", max_velocity=10)
     assert together.duration == 5

@@ -95,8 +95,9 @@ class Trajectory:
     def sample(self, t):
         """Position, velocity and acceleration at times t (K,) seconds, each (K, J).
 
-        Before 0: the start state. From a joint's arrival on (``duration`` when synchronized):
-        its final position, velocity 0, acceleration 0.
+        Before 0: the start state. At a joint's arrival (``duration`` when synchronized): the
+        end state as planned (the last polynomial's end value, a given end velocity or
+        acceleration included); after it, its final position, velocity 0, acceleration 0.
         """
         out = self._polynomial.sample(np.atleast_1d(np.asarray(t, dtype=float)))
         return out[:, 0], out[:, 1], out[:, 2]
@@ -455,7 +456,11 @@ class _Polynomial:
             coeffs = time_coefficients(unit, h, None if v is None else v[:-1],
                                        None if a is None else a[:-1])
             breaks = knot_times[:, 0] if self.shared_times else knot_times.T
-            return PiecewisePolynomial(breaks, coeffs, self.q[-1])
+            # The end state as planned: the last knot's velocity, and for quintic acceleration.
+            end_acceleration = None if self.method != "quintic" else \
+                np.zeros(self.q.shape[1]) if a is None else a[-1]
+            return PiecewisePolynomial(breaks, coeffs, self.q[-1],
+                                       None if v is None else v[-1], end_acceleration)
 
         return _Candidate(self.q, knot_times, worst,
                           lambda *limits: _peak_ratio(derivative_bounds(unit, h, lower=False),
@@ -504,7 +509,7 @@ class _LSPB:
         stretch = None if fit else lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
-            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
+            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1], np.zeros(q.shape[1]))
 
         def worst(which, limit):
             """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
@@ -535,8 +540,8 @@ def stop(position, velocity, max_acceleration):
     times = np.stack([np.zeros_like(duration), duration])  # one piece per joint
     coeffs = np.stack([q0, v0, 0.5 * deceleration], axis=-1)[None]
     q_rest = q0 + 0.5 * v0 * duration
-    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest), np.stack([q0, q_rest]),
-                      times, 1.0)
+    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest, np.zeros_like(q0)),
+                      np.stack([q0, q_rest]), times, 1.0)
 
 
 def _knot_times(durations):

@@ -461,14 +461,17 @@ class PiecewisePolynomial:
 
     breaks (M+1,) seconds from 0, shared by all joints, or (J, M+1), each joint's own (kept as
     one row when all rows are equal); position (M, J, D+1) ascending coefficients per segment
-    and joint, D >= 1; final_positions (J,) the positions held exactly from a joint's last break
-    on.
+    and joint, D >= 1; final_positions (J,) the positions held exactly after a joint's last break.
+    At the last break itself: the end state as planned, final_positions, end_velocities and
+    end_accelerations (J,) where the plan sets them (a knot's given or rest values), else the last
+    piece's end value (the lecture's cubic 15 -> 75 deg in 3 s: -40 deg/s^2).
     Velocity and acceleration coefficients are derived once, in one matrix product for all
     segments, and packed so that one more per segment evaluates all three for every joint:
     packed[m] @ [1, dt, ..., dt^D] gives p, v, a of joint 0, then of joint 1, ...
     """
 
-    def __init__(self, breaks, position, final_positions):
+    def __init__(self, breaks, position, final_positions, end_velocities=None,
+                 end_accelerations=None):
         m, j, d1 = position.shape
         breaks = np.asarray(breaks, dtype=float)
         if breaks.ndim == 2 and (breaks == breaks[:1]).all():
@@ -480,6 +483,23 @@ class PiecewisePolynomial:
         hold = np.zeros((j, 3))
         hold[:, 0] = self.final_positions = final_positions
         self._hold = hold.ravel()
+        self._planned_end = end_velocities, end_accelerations
+
+    @cached_property
+    def _end(self):
+        """(3J,) like _hold: the state at each joint's last break (see the class docstring)."""
+        groups = np.atleast_2d(self.breaks)
+        m, _, d1 = self._packed.shape
+        last = self._packed[-1].reshape(len(groups), -1, d1)  # (G, 3J/G, D+1)
+        powers = np.empty((d1, len(groups)))
+        np.subtract(groups[:, -1], groups[:, -2], out=powers[1])
+        _powers(powers)
+        end = np.einsum("grd,dg->gr", last, powers).reshape(-1, 3)
+        end[:, 0] = self.final_positions
+        for column, values in enumerate(self._planned_end, start=1):
+            if values is not None:
+                end[:, column] = values
+        return end.ravel()
 
     @cached_property
     def _durations(self):
@@ -530,7 +550,9 @@ class PiecewisePolynomial:
                     if count:
                         run = slice(start, start + count)
                         np.matmul(packed[segment, g], powers[:, run], out=out[g, :, run])
-                out[g, :, np.searchsorted(t, b[-1]):] = hold[g]
+                end = np.searchsorted(t, b[-1]), np.searchsorted(t, b[-1], side="right")
+                out[g, :, end[0]:end[1]] = self._end.reshape(hold.shape)[g]
+                out[g, :, end[1]:] = hold[g]
         else:
             rows = np.arange(len(groups))[:, None]
             index = np.searchsorted(self._group_time_breaks, rows + 1j * tc, side="right")
@@ -539,5 +561,8 @@ class PiecewisePolynomial:
             np.subtract(tc, groups[rows, index], out=powers[1])
             _powers(powers)
             out = np.einsum("dgk,gkrd->grk", powers, packed[index, rows])
-            np.copyto(out, hold, where=(t >= groups[:, -1:])[:, None])
+            np.copyto(out, hold, where=(t > groups[:, -1:])[:, None])
+            at_end = t == groups[:, -1:]
+            if at_end.any():
+                np.copyto(out, self._end.reshape(hold.shape), where=at_end[:, None])
         return out.reshape(-1, 3, len(t)).transpose(2, 1, 0)
