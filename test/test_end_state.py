@@ -7,7 +7,7 @@ from scipy.interpolate import CubicSpline
 
 from trajectory_server.interpolation import plan, stop
 
-LIMITS = dict(max_velocity=[1.0, 2.0], max_acceleration=[3.0, 4.0])
+LIMITS = dict(max_velocity=[1.0, 2.0], max_acceleration=[3.0, 4.0], max_jerk=[30.0, 40.0])
 
 
 def test_the_lecture_cubic_ends_at_minus_40():
@@ -29,13 +29,14 @@ def test_the_spline_ends_as_scipys_clamped_spline_does():
         np.testing.assert_allclose(ours[order][0], peer(3.0, order), rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("method", ["cubic", "quintic"])
+@pytest.mark.parametrize("method", ["cubic", "quintic", "jerk_limited"])
 def test_a_given_end_velocity_and_acceleration_are_the_end_state(method):
     q = np.array([[0.0, 0.0], [0.4, -0.3], [1.0, 0.5]])
     velocities = np.array([[0.0, 0.0], [0.2, 0.1], [0.3, -0.4]])
     accelerations = None if method == "cubic" else np.array([[0, 0], [0, 0], [-0.5, 0.8]])
+    extra = LIMITS if method == "jerk_limited" else {}
     traj = plan(q, [0.0, 2.0, 4.0], method=method, velocities=velocities,
-                accelerations=accelerations)
+                accelerations=accelerations, **extra)
     q_end, qd_end, qdd_end = (x[0] for x in traj.sample([traj.duration]))
     np.testing.assert_array_equal(q_end, q[-1])
     np.testing.assert_array_equal(qd_end, velocities[-1])
@@ -46,7 +47,8 @@ def test_a_given_end_velocity_and_acceleration_are_the_end_state(method):
     assert not after[1].any() and not after[2].any()
 
 
-@pytest.mark.parametrize("method", ["linear", "cubic", "spline", "quintic", "lspb"])
+@pytest.mark.parametrize("method", ["linear", "cubic", "spline", "quintic", "lspb",
+                                    "jerk_limited"])
 def test_each_joint_at_its_own_arrival_then_at_rest(method):
     q = np.array([[0.0, 0.0], [1.0, 0.2]])
     traj = plan(q, None, method=method, synchronize=False, **LIMITS)

@@ -78,7 +78,7 @@ def test_lspb_is_c1():
 def test_sample_agrees_with_finite_differences(method, synchronize):
     rng, q, _ = random_goal(7, n=5)
     traj = plan(q, None, method=method, max_velocity=rng.uniform(0.5, 2, 3),
-                max_acceleration=rng.uniform(1, 5, 3), synchronize=synchronize)
+                max_acceleration=rng.uniform(1, 5, 3), synchronize=synchronize, max_jerk=50.0)
     t = rng.uniform(0, traj.duration, 400)
     h = 1e-6
     q0, qd0, qdd0 = traj.sample(t)
@@ -102,7 +102,7 @@ def test_limits_hold_on_a_dense_grid_when_times_come_from_limits(method, synchro
     v_max = rng.uniform(0.3, 2.0, q.shape[1])
     a_max = rng.uniform(0.5, 6.0, q.shape[1])
     traj = plan(q, None, method=method, max_velocity=v_max, max_acceleration=a_max,
-                synchronize=synchronize)
+                synchronize=synchronize, max_jerk=rng.uniform(5.0, 50.0, q.shape[1]))
     t = np.linspace(-0.1, traj.duration + 0.1, 200001)
     qs, qd, qdd = traj.sample(t)
     assert np.all(np.abs(qd).max(axis=0) <= v_max * (1 + 1e-9))
@@ -210,7 +210,9 @@ def test_non_synchronized_joints_arrive_on_their_own_and_hold():
 @pytest.mark.parametrize("method", METHODS)
 def test_sampling_order_does_not_matter(method):
     rng, q, times = random_goal(4, n=30)
-    traj = plan(q, times, method=method, blend_acceleration=500 if method == "lspb" else None)
+    limits = dict(max_velocity=1e3, max_acceleration=1e4, max_jerk=1e5)  # they hold the times
+    traj = plan(q, times, method=method, blend_acceleration=500 if method == "lspb" else None,
+                **(limits if method == "jerk_limited" else {}))
     t = np.linspace(-1, times[-1] + 1, 5000)
     shuffled = rng.permutation(len(t))
     for a, b in zip(traj.sample(t), traj.sample(t[shuffled])):

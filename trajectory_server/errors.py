@@ -26,10 +26,12 @@ REASONS = {
     "velocity_limit": "a velocity above max_velocity (on_limit: reject, or a given knot velocity)",
     "acceleration_limit": "an acceleration above max_acceleration (on_limit: reject, or a given knot acceleration)",
     "infeasible_blend": "LSPB blends that do not fit the given times at the blend acceleration",
+    "jerk_limit": "a segment too short for max_jerk at its given time (jerk_limited, on_limit: reject)",
     "missing_limit": "times from the limits without a velocity or acceleration limit",
-    "too_long": "a plan longer than max_duration (or more IK samples than it allows)",
+    "too_long": "a plan longer than max_duration (or more IK samples than it allows; or a jerk_limited segment over ruckig's 7600 s)",
     "nonzero_end_velocity": "a last point with a non-zero velocity or acceleration",
     "start_state": "no plan starts from the moving state within the limits (the node brakes first)",
+    "no_profile": "the jerk-limited planner (ruckig) found no profile for a segment, e.g. with extreme limits (named in detail)",
     # Cartesian goals
     "unknown_frame": "a tip or base frame that is not in the robot model",
     "frame_not_fixed": "a base frame that moves with the joints",

@@ -42,7 +42,7 @@ from .polynomial import (PiecewisePolynomial, derivative_bounds, hermite_segment
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
-METHODS = ("linear", "cubic", "spline", "quintic", "lspb")
+METHODS = ("linear", "cubic", "spline", "quintic", "lspb", "jerk_limited")
 MIN_SEGMENT_DURATION = 1e-3
 """Seconds given to a segment in which no joint moves, when the times come from the limits."""
 DEFAULT_BLEND_FACTOR = 1.5
@@ -113,7 +113,7 @@ class Trajectory:
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
          via_velocities="heuristic", blend_acceleration=None, pass_through=False,
          max_velocity=None, max_acceleration=None, on_limit="scale", synchronize=True,
-         start_velocity=None, start_acceleration=None):
+         start_velocity=None, start_acceleration=None, max_jerk=None):
     """Plan a trajectory through knots. Radians and seconds.
 
     positions (N, J), N >= 2 knots, the start first (a 1-D array is one joint). times (N,)
@@ -121,22 +121,26 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     method: "linear" (velocity piecewise constant, discontinuous at the knots; acceleration
     reported as 0), "cubic" (a cubic per segment, position and velocity at both ends), "spline"
     (cubic spline, continuous acceleration, clamped end velocities), "quintic" (position, velocity
-    and acceleration at both ends) or "lspb" (linear segments with parabolic blends).
-    velocities (N, J): knot velocities (cubic, quintic; for spline only the end rows, the interior
-    rows must be 0). Without them the ends are at rest and the via velocities are the lecture's
-    heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot accelerations (quintic;
-    otherwise 0). blend_acceleration: LSPB |acceleration| (J,) or scalar, default max_acceleration,
-    else DEFAULT_BLEND_FACTOR times the smallest that fits. pass_through: LSPB pseudo via points so
+    and acceleration at both ends), "lspb" (linear segments with parabolic blends) or
+    "jerk_limited" (time-optimal under max_velocity, max_acceleration and max_jerk, all three
+    needed, per segment from its start state to the next knot's: `jerk`).
+    velocities (N, J): knot velocities (cubic, quintic, jerk_limited; for spline only the end
+    rows, the interior rows must be 0). Without them the ends are at rest and the via velocities
+    are the lecture's heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot
+    accelerations (quintic, jerk_limited; otherwise 0). blend_acceleration: LSPB |acceleration|
+    (J,) or scalar, default max_acceleration, else DEFAULT_BLEND_FACTOR times the smallest that
+    fits. pass_through: LSPB pseudo via points so
     that every waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,)
     or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
     synchronize: all joints start and stop together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
     in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
     accelerations[0], and being physical they are not scaled by a stretch of time. Velocity:
-    cubic, spline, quintic and lspb (its first blend starts from it; two knots get a midpoint
-    knot for that); acceleration: quintic only. If no stretch of time
+    cubic, spline, quintic, jerk_limited and lspb (its first blend starts from it; two knots get
+    a midpoint knot for that); acceleration: quintic and jerk_limited. If no stretch of time
     lets the limits hold from that state (say at full speed with the acceleration pointing
     outward), TrajectoryError with reason "start_state" is raised: brake first (`stop`).
+    max_jerk: (J,) or scalar rad/s^3, jerk_limited only (the other methods do not bound jerk).
     Raises TrajectoryError for input that cannot be planned.
     """
     q = _knots(positions)
@@ -160,6 +164,11 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     accelerating = start_acceleration is not None and bool(a_start.any())
     _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
     pinned = moving or accelerating
+    if method == "jerk_limited":
+        from . import jerk  # not at the top: jerk builds on this module's Trajectory
+        return jerk.plan(q, None if times is None else _time_steps(times, n), v_max, a_max,
+                         _limit(max_jerk, j, "max_jerk"), v_knots, a_knots, via_velocities,
+                         v_start, a_start, on_limit, synchronize)
 
     blend = None
     if method == "lspb":
@@ -322,15 +331,16 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
     if moving and method == "linear":
         raise TrajectoryError("start_velocity: not with method 'linear' (its velocity jumps at "
                               "the knots by design)", field="start_velocity")
-    if accelerating and method != "quintic":
-        raise TrajectoryError(f"start_acceleration: only quintic takes one, not {method!r}",
-                              field="start_acceleration")
+    if accelerating and method not in ("quintic", "jerk_limited"):
+        raise TrajectoryError(f"start_acceleration: only quintic and jerk_limited take one, not "
+                              f"{method!r}", field="start_acceleration")
     if v_knots is not None and method in ("linear", "lspb"):
         raise TrajectoryError(f"velocities: method {method!r} does not take knot velocities",
                               field="velocities")
-    if a_knots is not None and method != "quintic":
+    if a_knots is not None and method not in ("quintic", "jerk_limited"):
         raise TrajectoryError(f"accelerations: method {method!r} does not take knot "
-                              f"accelerations (only quintic does)", field="accelerations")
+                              f"accelerations (only quintic and jerk_limited do)",
+                              field="accelerations")
     if method == "spline" and v_knots is not None and np.any(v_knots[1:-1] != 0):
         i, k = (int(x) for x in np.argwhere(v_knots[1:-1] != 0)[0])
         raise TrajectoryError(f"velocities: knot {i + 1}, joint {k}: the spline sets interior "
