@@ -168,7 +168,8 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
         from . import jerk  # not at the top: jerk builds on this module's Trajectory
         return jerk.plan(q, None if times is None else _time_steps(times, n), v_max, a_max,
                          _limit(max_jerk, j, "max_jerk"), v_knots, a_knots, via_velocities,
-                         v_start, a_start, on_limit, synchronize)
+                         v_start if moving else None, a_start if accelerating else None,
+                         on_limit, synchronize)
 
     blend = None
     if method == "lspb":

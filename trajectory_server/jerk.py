@@ -50,25 +50,26 @@ def plan(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_velocities, v_
          on_limit, synchronize):
     """`interpolation.plan(..., method="jerk_limited")` after its input checks: knots q (N, J),
     segment durations (N-1,) s or None (time-optimal), limits (J,), knot velocities and
-    accelerations (N, J) or None, start velocity and acceleration (J,). See that docstring."""
+    accelerations (N, J) or None, start velocity and acceleration (J,) or None where none is
+    given (or all 0). See that docstring."""
     n, joints = q.shape
-    _check_finite_limits(v_max, a_max, j_max)
-    moving, accelerating = bool(v_start.any()), bool(a_start.any())
+    moving, accelerating = v_start is not None, a_start is not None
     v = np.zeros(q.shape) if v_knots is None else v_knots.copy()
     a = np.zeros(q.shape) if a_knots is None else a_knots.copy()
     if moving:
         v[0] = np.where(v_start != 0, v_start, v[0])
     if accelerating:
         a[0] = np.where(a_start != 0, a_start, a[0])
-    dq = q[1:] - q[:-1]
     if n > 2 and v_knots is None and via_velocities == "heuristic":
         v[1:-1] = np.clip(heuristic_via_velocities(q, _heuristic_durations(
-            dq, durations, v_max, a_max, j_max, synchronize)), -v_max, v_max)  # clip: rounding
-    if moving or accelerating or v_knots is not None or a_knots is not None:
-        _check_states(v, a, v_max, a_max, j_max)  # the heuristic's are within the limits
-    _check_length(dq, durations, v_max)
+            q[1:] - q[:-1], durations, v_max, a_max, j_max, synchronize)),
+            -v_max, v_max)  # clip: rounding
     planner = _Planner(joints, v_max, a_max, j_max,
                        synchronize or durations is not None, on_limit, synchronize)
+    if moving or accelerating or v_knots is not None or a_knots is not None:
+        _check_states(v, a, v_max, a_max, j_max)  # the heuristic's are within the limits
+    if durations is not None:  # (from the limits: when ruckig fails, `_calculate`)
+        _check_length(q[1:] - q[:-1], durations, v_max)
     targets = [q[1:].tolist(), v[1:].tolist(), a[1:].tolist()]
     state = [q[0].tolist(), v[0].tolist(), a[0].tolist()]
     segments, stretch = [], 1.0
@@ -115,9 +116,7 @@ def brake(position, velocity, acceleration, max_acceleration, max_jerk):
     a0 = _start_value(acceleration, joints, "acceleration")
     a_max = _limit(max_acceleration, joints, "max_acceleration")
     j_max = _limit(max_jerk, joints, "max_jerk")
-    no_velocity_limit = np.ones(joints)  # the velocity interface does not use it
-    _check_finite_limits(no_velocity_limit, a_max, j_max)
-    planner = _Planner(joints, no_velocity_limit, a_max, j_max, False, "scale", False)
+    planner = _Planner(joints, np.ones(joints), a_max, j_max, False, "scale", False)  # v: unused
     planner.input.control_interface = ruckig.ControlInterface.Velocity
     segment = planner.segment(0, [q0.tolist(), v0.tolist(), a0.tolist()],
                               [q0.tolist(), [0.0] * joints, [0.0] * joints], None,
@@ -144,7 +143,7 @@ class JerkLimitedTrajectory(Trajectory):
         self.knot_positions = knot_positions
         self.knot_times = knot_times
         self.time_scale = time_scale
-        self.duration = float(knot_times[-1].max())
+        self.duration = max(knot_times[-1].tolist())  # (a numpy reduction costs more here)
 
     @cached_property
     def _polynomial(self):
@@ -174,15 +173,19 @@ def _shared_breaks(breaks, coefficients):
     starts at u keeps its coefficients exactly. Returns the union and coefficients (K, J, 4)."""
     union = np.unique(breaks)  # sorted; the empty pieces' repeated breaks once
     starts = union[:-1]
-    shared = np.empty((len(starts),) + coefficients.shape[1:])
-    for k, own in enumerate(breaks):
-        piece = np.minimum(np.searchsorted(own, starts, side="right") - 1, len(coefficients) - 1)
-        dt = starts - own[piece]
-        c0, c1, c2, c3 = coefficients[piece, k].T
-        shared[:, k, 0] = c0 + dt * (c1 + dt * (c2 + dt * c3))
-        shared[:, k, 1] = c1 + dt * (2.0 * c2 + 3.0 * dt * c3)
-        shared[:, k, 2] = c2 + 3.0 * dt * c3
-        shared[:, k, 3] = c3
+    joints, m = len(breaks), len(coefficients)
+    # Each joint's piece holding each start, in one search: k + i t sorts by joint, then time.
+    rows = np.arange(joints)[:, None]
+    keys = (rows + 1j * breaks).ravel()
+    piece = np.searchsorted(keys, (rows + 1j * starts).ravel(), side="right").reshape(joints, -1)
+    piece = np.minimum(piece - rows * breaks.shape[1] - 1, m - 1).T  # (K, J)
+    dt = starts[:, None] - breaks[rows.T, piece]
+    c0, c1, c2, c3 = coefficients[piece, rows.T].transpose(2, 0, 1)
+    shared = np.empty((len(starts), joints, 4))
+    shared[..., 0] = c0 + dt * (c1 + dt * (c2 + dt * c3))
+    shared[..., 1] = c1 + dt * (2.0 * c2 + 3.0 * dt * c3)
+    shared[..., 2] = c2 + 3.0 * dt * c3
+    shared[..., 3] = c3
     return union, shared
 
 
@@ -234,13 +237,14 @@ class _Planner:
     """Ruckig's input for one plan, and its calculation of one segment."""
 
     def __init__(self, joints, v_max, a_max, j_max, time_synchronized, on_limit, synchronize):
+        limits = v_max.tolist(), a_max.tolist(), j_max.tolist()
+        if any(np.inf in limit for limit in limits):  # a test on the lists ruckig takes anyway
+            _check_finite_limits(v_max, a_max, j_max)
         if joints not in _PLANNERS:
             _PLANNERS[joints] = ruckig.Ruckig(joints)
         self.ruckig = _PLANNERS[joints]
         self.input = ruckig.InputParameter(joints)
-        self.input.max_velocity = v_max.tolist()
-        self.input.max_acceleration = a_max.tolist()
-        self.input.max_jerk = j_max.tolist()
+        self.input.max_velocity, self.input.max_acceleration, self.input.max_jerk = limits
         self.input.synchronization = ruckig.Synchronization.Time if time_synchronized else \
             ruckig.Synchronization.No
         self.limits = v_max, a_max
@@ -292,24 +296,27 @@ class _Planner:
         return _unsynchronized(profiles, durations, braked, last)
 
     def _calculate(self, i):
-        """Ruckig's calculation of segment i (knots i -> i+1); its failures as TrajectoryError."""
-        trajectory = ruckig.Trajectory(self.input.degrees_of_freedom)
+        """Ruckig's calculation of segment i (knots i -> i+1); its failures as TrajectoryError:
+        "too_long" past MAX_SEGMENT_DURATION (which ruckig refuses with more than one joint),
+        else "no_profile"."""
+        inp = self.input
+        trajectory = ruckig.Trajectory(inp.degrees_of_freedom)
         try:
-            result = self.ruckig.calculate(self.input, trajectory)
+            result = self.ruckig.calculate(inp, trajectory)
         except ruckig.RuckigError as error:
-            detail = str(error).strip().split(" input:")[0].removeprefix("[ruckig] ")
-            raise TrajectoryError(f"jerk_limited: segment {i} (knots {i}->{i + 1}): ruckig found "
-                                  f"no profile ({detail})", reason="no_profile", index=i) from None
+            result = str(error).strip().split(" input:")[0].removeprefix("[ruckig] ")
         except ValueError:  # a Result the binding does not list: -101, ErrorTrajectoryDuration
-            raise TrajectoryError(f"jerk_limited: segment {i} (knots {i}->{i + 1}) would last "
-                                  f"over ruckig's {MAX_SEGMENT_DURATION:g} s", reason="too_long",
-                                  index=i) from None
-        if result not in (ruckig.Result.Working, ruckig.Result.Finished) or \
-                not 0.0 <= trajectory.duration < np.inf:
-            raise TrajectoryError(f"jerk_limited: segment {i} (knots {i}->{i + 1}): ruckig found "
-                                  f"no profile ({result}, duration {trajectory.duration})",
-                                  reason="no_profile", index=i)
-        return trajectory
+            result = f"over its {MAX_SEGMENT_DURATION:g} s"
+        duration = trajectory.duration  # set before ruckig refuses a long one
+        if result in (ruckig.Result.Working, ruckig.Result.Finished) and \
+                0.0 <= duration <= MAX_SEGMENT_DURATION:
+            return trajectory
+        _check_length(np.subtract(inp.target_position, inp.current_position)[None],
+                      [duration] if duration > MAX_SEGMENT_DURATION else None,
+                      self.limits[0], offset=i)
+        raise TrajectoryError(f"jerk_limited: segment {i} (knots {i}->{i + 1}): ruckig found no "
+                              f"profile ({result}, duration {duration} s)", reason="no_profile",
+                              index=i)
 
     def _raise_too_short(self, i, trajectory, minimum):
         """on_limit='reject': the given duration of segment i cannot be met. The joint that needs
@@ -385,18 +392,16 @@ def _check_states(v, a, v_max, a_max, j_max):
                           value=float(reach[i, k]), limit=float(v_max[k]))
 
 
-def _check_length(dq, durations, v_max):
-    """No segment longer than ruckig plans: max |dq| / v_max (or its given duration) is a lower
-    bound on its duration."""
-    lower = np.abs(dq) / v_max
-    if durations is None and lower.max() <= MAX_SEGMENT_DURATION:  # one test for the usual case
-        return
-    lower = lower.max(axis=1)
+def _check_length(dq, durations, v_max, offset=0):
+    """No segment longer than ruckig plans (TrajectoryError "too_long"): max |dq| / v_max, or
+    its given duration, is a lower bound on its duration. dq (M, J) of segments offset.."""
+    lower = (np.abs(dq) / v_max).max(axis=1)
     if durations is not None:
         lower = np.maximum(lower, durations)
     if lower.max() > MAX_SEGMENT_DURATION:
-        i = int(np.argmax(lower > MAX_SEGMENT_DURATION))
+        k = int(np.argmax(lower > MAX_SEGMENT_DURATION))
+        i = k + offset
         raise TrajectoryError(f"positions: segment {i} (knots {i}->{i + 1}) needs at least "
-                              f"{lower[i]:.6g} s, over ruckig's {MAX_SEGMENT_DURATION:g} s per "
+                              f"{lower[k]:.6g} s, over ruckig's {MAX_SEGMENT_DURATION:g} s per "
                               f"segment", reason="too_long", field="positions", index=i,
-                              value=float(lower[i]), limit=MAX_SEGMENT_DURATION)
+                              value=float(lower[k]), limit=MAX_SEGMENT_DURATION)
