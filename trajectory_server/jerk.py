@@ -122,9 +122,11 @@ def brake(position, velocity, acceleration, max_acceleration, max_jerk):
                               [q0.tolist(), [0.0] * joints, [0.0] * joints], None,
                               braked=True, last=False)
     rest = np.array(segment.end_positions)
-    return JerkLimitedTrajectory("stop", [segment], np.stack([q0, rest]),
-                                 np.stack([np.zeros(joints), segment.durations]), 1.0,
-                                 (np.zeros(joints), np.zeros(joints)))
+    trajectory = JerkLimitedTrajectory("stop", [segment], np.stack([q0, rest]),
+                                       np.stack([np.zeros(joints), segment.durations]), 1.0,
+                                       (np.zeros(joints), np.zeros(joints)))
+    trajectory.prepare()  # a brake is streamed at once: not in the stream's first tick
+    return trajectory
 
 
 class JerkLimitedTrajectory(Trajectory):
@@ -144,6 +146,12 @@ class JerkLimitedTrajectory(Trajectory):
         self.knot_times = knot_times
         self.time_scale = time_scale
         self.duration = max(knot_times[-1].tolist())  # (a numpy reduction costs more here)
+
+    def prepare(self):
+        """Make the PiecewisePolynomial now (~0.1-0.3 ms for a segment) rather than in the first
+        call that needs it (sample, peaks, position_bounds, polynomials). Returns self."""
+        _ = self._polynomial  # a cached_property: made here, once
+        return self
 
     @cached_property
     def _polynomial(self):
