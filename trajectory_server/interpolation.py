@@ -42,7 +42,7 @@ from .polynomial import (PiecewisePolynomial, derivative_bounds, hermite_segment
 
 __all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS"]
 
-METHODS = ("linear", "cubic", "spline", "quintic", "lspb")
+METHODS = ("linear", "cubic", "spline", "quintic", "lspb", "jerk_limited")
 MIN_SEGMENT_DURATION = 1e-3
 """Seconds given to a segment in which no joint moves, when the times come from the limits."""
 DEFAULT_BLEND_FACTOR = 1.5
@@ -95,8 +95,9 @@ class Trajectory:
     def sample(self, t):
         """Position, velocity and acceleration at times t (K,) seconds, each (K, J).
 
-        Before 0: the start state. From a joint's arrival on (``duration`` when synchronized):
-        its final position, velocity 0, acceleration 0.
+        Before 0: the start state. At a joint's arrival (``duration`` when synchronized): the
+        end state as planned (the last polynomial's end value, a given end velocity or
+        acceleration included); after it, its final position, velocity 0, acceleration 0.
         """
         out = self._polynomial.sample(np.atleast_1d(np.asarray(t, dtype=float)))
         return out[:, 0], out[:, 1], out[:, 2]
@@ -112,7 +113,7 @@ class Trajectory:
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
          via_velocities="heuristic", blend_acceleration=None, pass_through=False,
          max_velocity=None, max_acceleration=None, on_limit="scale", synchronize=True,
-         start_velocity=None, start_acceleration=None):
+         start_velocity=None, start_acceleration=None, max_jerk=None):
     """Plan a trajectory through knots. Radians and seconds.
 
     positions (N, J), N >= 2 knots, the start first (a 1-D array is one joint). times (N,)
@@ -120,22 +121,26 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     method: "linear" (velocity piecewise constant, discontinuous at the knots; acceleration
     reported as 0), "cubic" (a cubic per segment, position and velocity at both ends), "spline"
     (cubic spline, continuous acceleration, clamped end velocities), "quintic" (position, velocity
-    and acceleration at both ends) or "lspb" (linear segments with parabolic blends).
-    velocities (N, J): knot velocities (cubic, quintic; for spline only the end rows, the interior
-    rows must be 0). Without them the ends are at rest and the via velocities are the lecture's
-    heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot accelerations (quintic;
-    otherwise 0). blend_acceleration: LSPB |acceleration| (J,) or scalar, default max_acceleration,
-    else DEFAULT_BLEND_FACTOR times the smallest that fits. pass_through: LSPB pseudo via points so
+    and acceleration at both ends), "lspb" (linear segments with parabolic blends) or
+    "jerk_limited" (time-optimal under max_velocity, max_acceleration and max_jerk, all three
+    needed, per segment from its start state to the next knot's: `jerk`).
+    velocities (N, J): knot velocities (cubic, quintic, jerk_limited; for spline only the end
+    rows, the interior rows must be 0). Without them the ends are at rest and the via velocities
+    are the lecture's heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot
+    accelerations (quintic, jerk_limited; otherwise 0). blend_acceleration: LSPB |acceleration|
+    (J,) or scalar, default max_acceleration, else DEFAULT_BLEND_FACTOR times the smallest that
+    fits. pass_through: LSPB pseudo via points so
     that every waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,)
     or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
     synchronize: all joints start and stop together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
     in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
     accelerations[0], and being physical they are not scaled by a stretch of time. Velocity:
-    cubic, spline, quintic and lspb (its first blend starts from it; two knots get a midpoint
-    knot for that); acceleration: quintic only. If no stretch of time
+    cubic, spline, quintic, jerk_limited and lspb (its first blend starts from it; two knots get
+    a midpoint knot for that); acceleration: quintic and jerk_limited. If no stretch of time
     lets the limits hold from that state (say at full speed with the acceleration pointing
     outward), TrajectoryError with reason "start_state" is raised: brake first (`stop`).
+    max_jerk: (J,) or scalar rad/s^3, jerk_limited only (the other methods do not bound jerk).
     Raises TrajectoryError for input that cannot be planned.
     """
     q = _knots(positions)
@@ -159,6 +164,12 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     accelerating = start_acceleration is not None and bool(a_start.any())
     _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
     pinned = moving or accelerating
+    if method == "jerk_limited":
+        from . import jerk  # not at the top: jerk builds on this module's Trajectory
+        return jerk.plan(q, None if times is None else _time_steps(times, n), v_max, a_max,
+                         _limit(max_jerk, j, "max_jerk"), v_knots, a_knots, via_velocities,
+                         v_start if moving else None, a_start if accelerating else None,
+                         on_limit, synchronize)
 
     blend = None
     if method == "lspb":
@@ -321,15 +332,16 @@ def _check_method_inputs(method, v_knots, a_knots, pass_through, moving, acceler
     if moving and method == "linear":
         raise TrajectoryError("start_velocity: not with method 'linear' (its velocity jumps at "
                               "the knots by design)", field="start_velocity")
-    if accelerating and method != "quintic":
-        raise TrajectoryError(f"start_acceleration: only quintic takes one, not {method!r}",
-                              field="start_acceleration")
+    if accelerating and method not in ("quintic", "jerk_limited"):
+        raise TrajectoryError(f"start_acceleration: only quintic and jerk_limited take one, not "
+                              f"{method!r}", field="start_acceleration")
     if v_knots is not None and method in ("linear", "lspb"):
         raise TrajectoryError(f"velocities: method {method!r} does not take knot velocities",
                               field="velocities")
-    if a_knots is not None and method != "quintic":
+    if a_knots is not None and method not in ("quintic", "jerk_limited"):
         raise TrajectoryError(f"accelerations: method {method!r} does not take knot "
-                              f"accelerations (only quintic does)", field="accelerations")
+                              f"accelerations (only quintic and jerk_limited do)",
+                              field="accelerations")
     if method == "spline" and v_knots is not None and np.any(v_knots[1:-1] != 0):
         i, k = (int(x) for x in np.argwhere(v_knots[1:-1] != 0)[0])
         raise TrajectoryError(f"velocities: knot {i + 1}, joint {k}: the spline sets interior "
@@ -455,7 +467,11 @@ class _Polynomial:
             coeffs = time_coefficients(unit, h, None if v is None else v[:-1],
                                        None if a is None else a[:-1])
             breaks = knot_times[:, 0] if self.shared_times else knot_times.T
-            return PiecewisePolynomial(breaks, coeffs, self.q[-1])
+            # The end state as planned: the last knot's velocity, and for quintic acceleration.
+            end_acceleration = None if self.method != "quintic" else \
+                np.zeros(self.q.shape[1]) if a is None else a[-1]
+            return PiecewisePolynomial(breaks, coeffs, self.q[-1],
+                                       None if v is None else v[-1], end_acceleration)
 
         return _Candidate(self.q, knot_times, worst,
                           lambda *limits: _peak_ratio(derivative_bounds(unit, h, lower=False),
@@ -504,7 +520,7 @@ class _LSPB:
         stretch = None if fit else lspb.stretch_needed(b, h, must_contain)
 
         def make_polynomial():
-            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1])
+            return PiecewisePolynomial(*lspb.pieces(b, q[0], v0), q[-1], np.zeros(q.shape[1]))
 
         def worst(which, limit):
             """Peak |velocity| of each linear part or |acceleration| of each blend (knot)."""
@@ -535,8 +551,8 @@ def stop(position, velocity, max_acceleration):
     times = np.stack([np.zeros_like(duration), duration])  # one piece per joint
     coeffs = np.stack([q0, v0, 0.5 * deceleration], axis=-1)[None]
     q_rest = q0 + 0.5 * v0 * duration
-    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest), np.stack([q0, q_rest]),
-                      times, 1.0)
+    return Trajectory("stop", PiecewisePolynomial(times.T, coeffs, q_rest, np.zeros_like(q0)),
+                      np.stack([q0, q_rest]), times, 1.0)
 
 
 def _knot_times(durations):
