@@ -8,11 +8,12 @@
     # joint_names: the robot's arm joints
     rate_hz: 100.0  # 1..10000 Hz; fixed at start-up
     thread_priority: 50  # an integer 0..99; fixed at start-up
-    interpolator: quintic  # linear, cubic, spline, quintic, lspb, auto
+    interpolator: quintic  # linear, cubic, spline, quintic, lspb, jerk_limited, auto
     blend_acceleration: 0.0  # 0, or per joint 0.001..the robot's documented value
     pass_through: false  # true, false
     # max_velocity: the URDF's
     # max_acceleration: the robot's documented values (panda: Franka datasheet; others 5)
+    # max_jerk: the robot's documented values (panda: Franka datasheet, 7500; others 50)
     velocity_scaling: 1.0  # 0.001..1
     acceleration_scaling: 1.0  # 0.001..1
     on_limit: scale  # scale, reject

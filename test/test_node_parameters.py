@@ -40,7 +40,8 @@ STRING = {"number": 1.0, "nan": NAN, "bool": False, "list": ["quintic"], "empty"
           "unknown": "nowhere", "deletion": None}
 KINDS = {
     "interpolator": STRING, "blend_acceleration": BLEND, "pass_through": BOOL,
-    "max_velocity": PER_JOINT, "max_acceleration": PER_JOINT, "velocity_scaling": NUMBER,
+    "max_velocity": PER_JOINT, "max_acceleration": PER_JOINT, "max_jerk": PER_JOINT,
+    "velocity_scaling": NUMBER,
     "acceleration_scaling": NUMBER, "on_limit": STRING, "synchronize": BOOL,
     "max_duration": NUMBER, "allow_nonzero_velocity_at_trajectory_end": BOOL,
     "goal_position_tolerance": NUMBER, "max_points": INTEGER, "tip_frame": STRING,

@@ -7,8 +7,10 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Limits:
-    """Effective per-joint limits (J,): position in rad, velocity rad/s, acceleration rad/s^2."""
+    """Effective per-joint limits (J,): position in rad, velocity rad/s, acceleration rad/s^2,
+    jerk rad/s^3 (None: not bounded; jerk_limited needs it)."""
     lower: np.ndarray
     upper: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    jerk: np.ndarray = None

@@ -128,15 +128,17 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
                     max_acceleration=limits.acceleration[index], on_limit=settings.on_limit,
                     synchronize=settings.synchronize,
                     start_velocity=None if method == "linear" else start_velocity,
-                    start_acceleration=start_acceleration if method == "quintic" else None)
+                    start_acceleration=start_acceleration if method in ACCELERATION_STARTS
+                    else None,
+                    max_jerk=None if method != "jerk_limited" else limits.jerk[index])
 
     parts = []
     left_out = np.ones(len(all_joint_names), dtype=bool)
     left_out[index] = False
     others = np.flatnonzero(left_out)
-    if len(others) and np.any(v0[others] != 0):
-        parts.append(Part(start, others, stop(q0[others], v0[others],
-                                              limits.acceleration[others])))
+    jerk_limited = method == "jerk_limited"
+    if len(others) and np.any((v0[others] != 0) | (a0[others] != 0)):
+        parts.append(Part(start, others, brake(q0, v0, a0, limits, others, jerk_limited)))
     try:
         try:
             trajectory = planned(q0[index], v0[index], a0[index])
@@ -144,10 +146,10 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
         except TrajectoryError as error:
             if error.reason != "start_state":
                 raise
-            brake = stop(q0[index], v0[index], limits.acceleration[index])
-            parts.append(Part(start, index, brake))
-            goal_start = start + brake.duration
-            trajectory = planned(brake.knot_positions[-1])
+            braking = brake(q0, v0, a0, limits, index, jerk_limited)
+            parts.append(Part(start, index, braking))
+            goal_start = start + braking.duration
+            trajectory = planned(braking.knot_positions[-1])
     except TrajectoryError as error:
         raise GoalRejected(error.reason, _goal_detail(error, index, all_joint_names)) from None
     parts.append(Part(goal_start, index, trajectory))
@@ -156,11 +158,27 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
     return result
 
 
-def brake_motion(motion, start, limits):
+def brake_motion(motion, start, limits, jerk_limited=False):
     """Bring every joint of `motion` to rest from its state at `start` (cancel)."""
-    q0, v0, _ = motion.sample(start)
+    q0, v0, a0 = motion.sample(start)
     joints = np.arange(len(q0))
-    return Motion(q0, (Part(start, joints, stop(q0, v0, limits.acceleration)),))
+    return Motion(q0, (Part(start, joints, brake(q0, v0, a0, limits, joints, jerk_limited)),))
+
+
+ACCELERATION_STARTS = ("quintic", "jerk_limited")
+"""The methods that plan from a start acceleration (the others start from position and
+velocity: at a preemption their acceleration steps)."""
+
+
+def brake(q, v, a, limits, joints, jerk_limited):
+    """A trajectory that brings `joints` (indices) from the state (q, v, a) (J,) each to rest:
+    at max_acceleration (`stop`; the acceleration steps), or with jerk_limited time-optimally
+    under max_acceleration and max_jerk with a continuous acceleration (`jerk.brake`)."""
+    if jerk_limited:
+        from .jerk import brake as jerk_brake
+        return jerk_brake(q[joints], v[joints], a[joints], limits.acceleration[joints],
+                          limits.jerk[joints])
+    return stop(q[joints], v[joints], limits.acceleration[joints])
 
 
 def _goal_arrays(goal, names, settings):

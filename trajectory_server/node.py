@@ -206,6 +206,7 @@ class TrajectoryServer(Node):
         (imports, caches) in its latency."""
         _, limits = self._planning()
         motion = Motion(np.array(initial, dtype=float))
+        brake_motion(motion, 0.0, limits, jerk_limited=True)
         for method in METHODS:
             goal = JointGoal(self.joint_names[:1], [[float(initial[0]) + 1e-3]], [0.0])
             plan_joint_goal(goal, self.joint_names, motion, 0.0, limits,
@@ -350,7 +351,8 @@ class TrajectoryServer(Node):
         limits = Limits(self._lower, self._upper,
                         np.array(value("max_velocity"), dtype=float) * value("velocity_scaling"),
                         np.array(value("max_acceleration"), dtype=float)
-                        * value("acceleration_scaling"))
+                        * value("acceleration_scaling"),
+                        np.array(value("max_jerk"), dtype=float))
         return settings, limits
 
     # --- time ----------------------------------------------------------------------------------
@@ -535,7 +537,9 @@ class TrajectoryServer(Node):
         """The Motion that carries out `goal` (a JointGoal, a CartesianGoal, or None: brake to
         rest) from `start` (seconds), continuing `base`. Raises GoalRejected."""
         if goal is None:
-            return brake_motion(base, start, request.limits if request else self._planning()[1])
+            settings, limits = (request.settings, request.limits) if request else \
+                self._planning()
+            return brake_motion(base, start, limits, settings.interpolator == "jerk_limited")
         if isinstance(goal, JointGoal):
             return plan_joint_goal(goal, self.joint_names, base, start, request.limits,
                                    request.settings, self._period)

@@ -28,6 +28,7 @@ from .interpolation import METHODS
 
 VELOCITY_FLOOR = 1e-3      # rad/s, the smallest max_velocity
 ACCELERATION_FLOOR = 1e-3  # rad/s^2, the smallest max_acceleration and blend_acceleration
+JERK_FLOOR = 1e-3          # rad/s^3, the smallest max_jerk
 SCALING_FLOOR = 1e-3       # the smallest velocity_scaling and acceleration_scaling
 ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
 """Parameters rclpy declares itself on every node."""
@@ -54,6 +55,7 @@ class Context:
     joint_names: tuple = ()           # the joints the node drives
     velocity_ceiling: tuple = ()      # rad/s: the URDF's velocity limits (inf: none given)
     acceleration_ceiling: tuple = ()  # rad/s^2: the robot's documented values
+    jerk_ceiling: tuple = ()          # rad/s^3: the robot's documented values
     lower: tuple = ()                 # rad, position limits (-inf, inf: continuous joints)
     upper: tuple = ()
     home: tuple = ()                  # rad
@@ -70,7 +72,8 @@ def robot_context(robot, joint_names=None):
         return tuple(float(values[i]) for i in index)
 
     return Context(tuple(robot.joint_names), names, pick(robot.max_velocity),
-                   pick(robot.max_acceleration), pick(robot.lower), pick(robot.upper),
+                   pick(robot.max_acceleration), pick(robot.max_jerk), pick(robot.lower),
+                   pick(robot.upper),
                    pick(robot.home), robot.tip_frame,
                    frozenset(frame.name for frame in robot.model.frames))
 
@@ -338,6 +341,11 @@ TABLE = {spec.name: spec for spec in (
          limit(ACCELERATION_FLOOR, "acceleration_ceiling", "rad/s^2",
                "the robot's documented value"),
          "acceleration limit per joint"),
+    Spec("max_jerk", "double[J]",
+         FromRobot("the robot's documented values (panda: Franka datasheet, 7500; others 50)",
+                   lambda c: _list(c.jerk_ceiling)), "rad/s^3", False,
+         limit(JERK_FLOOR, "jerk_ceiling", "rad/s^3", "the robot's documented value"),
+         "jerk limit per joint (interpolator jerk_limited, and its brakes)"),
     Spec("velocity_scaling", "double", 1.0, "", False, real(SCALING_FLOOR, 1.0),
          "factor on max_velocity"),
     Spec("acceleration_scaling", "double", 1.0, "", False, real(SCALING_FLOOR, 1.0),

@@ -15,6 +15,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio
 
+DEFAULT_MAX_JERK = 50.0
+"""rad/s³, per joint, wherever the table below has no datasheet value: gentle (5 rad/s² builds
+up in 0.1 s), as DEFAULT_MAX_ACCELERATION is. Replace it with the vendor's figure."""
 DEFAULT_MAX_ACCELERATION = 5.0
 """rad/s², per joint, wherever the table below has no datasheet value (and for URDF paths).
 
@@ -29,6 +32,7 @@ class _RobotSpec(NamedTuple):
     tip_frame: str | None      # None: the model's last frame
     home: tuple                # (J,) radians, strictly inside the limits
     max_acceleration: tuple | None  # (J,) rad/s²; None: DEFAULT_MAX_ACCELERATION for every joint
+    max_jerk: tuple | None = None   # (J,) rad/s³; None: DEFAULT_MAX_JERK for every joint
 
 
 # The one table of per-robot facts. Homes: panda is Franka's usual "ready" pose (q = 0 violates
@@ -36,11 +40,12 @@ class _RobotSpec(NamedTuple):
 # down; kinova, xarm7 and z1 are hand-picked elbow-bent poses (0 is singular for xarm7: the arm is
 # stretched straight up). test_robot.py checks that each home is strictly inside the limits and
 # away from a singularity (smallest singular value of the tip Jacobian).
-# Panda accelerations: Franka Emika datasheet ("Robot and interface specifications"), q̈_max.
+# Panda accelerations and jerks: Franka Emika datasheet ("Robot and interface specifications"),
+# q̈_max and the joint jerk limit, 7500 rad/s³ for every joint (its controller refuses more).
 _ROBOTS = {
     "panda": _RobotSpec("panda_description/urdf/panda.urdf", "panda_hand_tcp",
                         (0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4),
-                        (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)),
+                        (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0), (7500.0,) * 7),
     "ur5": _RobotSpec("ur_description/urdf/ur5_robot.urdf", "tool0",
                       (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0), None),
     "ur10": _RobotSpec("ur_description/urdf/ur10_robot.urdf", "tool0",
@@ -72,6 +77,7 @@ class Robot:
     upper: np.ndarray             # (J,) radians; +inf for continuous joints
     max_velocity: np.ndarray      # (J,) rad/s, from the URDF (inf where it has none)
     max_acceleration: np.ndarray  # (J,) rad/s², from the table above (URDFs have none)
+    max_jerk: np.ndarray          # (J,) rad/s³, from the table above
     home: np.ndarray              # (J,) radians, strictly inside the limits
     tip_frame: str                # default end-effector frame
 
@@ -86,7 +92,8 @@ class Robot:
                 raise ValueError(f"robot {self.name!r}: joint {name!r} is not a 1-DoF joint")
             joint_ids.append(joint_id)
         count = len(joint_ids)
-        for array_name in ("lower", "upper", "max_velocity", "max_acceleration", "home"):
+        for array_name in ("lower", "upper", "max_velocity", "max_acceleration", "max_jerk",
+                           "home"):
             values = np.array(getattr(self, array_name), dtype=float)
             if values.shape != (count,):
                 raise ValueError(f"robot {self.name!r}: {array_name} has shape {values.shape}, "
@@ -203,15 +210,19 @@ def load_robot(name_or_path) -> Robot:
         outside = ~((lower < 0) & (0 < upper))
         home[outside] = (lower[outside] + upper[outside]) / 2
         max_acceleration = np.full(count, DEFAULT_MAX_ACCELERATION)
+        max_jerk = np.full(count, DEFAULT_MAX_JERK)
     else:
         tip_frame = spec.tip_frame or model.frames[model.nframes - 1].name
         home = np.array(spec.home)
         max_acceleration = (np.full(count, DEFAULT_MAX_ACCELERATION)
                             if spec.max_acceleration is None else np.array(spec.max_acceleration))
+        max_jerk = (np.full(count, DEFAULT_MAX_JERK) if spec.max_jerk is None
+                    else np.array(spec.max_jerk))
     return Robot(name=name, urdf_path=str(path), model=model,
                  joint_names=tuple(model.names[i] for i in joint_ids),
                  lower=lower, upper=upper, max_velocity=max_velocity,
-                 max_acceleration=max_acceleration, home=home, tip_frame=tip_frame)
+                 max_acceleration=max_acceleration, max_jerk=max_jerk, home=home,
+                 tip_frame=tip_frame)
 
 
 def _build_model(path: Path) -> pinocchio.Model:
