@@ -24,6 +24,7 @@ from bench_stream import (cpu_seconds, receive, stop,  # noqa: E402
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from trajectory_server.check import check  # noqa: E402
@@ -71,7 +72,8 @@ def paired_round(node, seconds, record_to, order):
 
 
 def synthetic_hour(path, hours):
-    """A recording of `hours` of 1 kHz setpoints: every joint on a slow sine inside its limits."""
+    """A recording of `hours` of 1 kHz setpoints: every joint on a slow sine inside its limits;
+    the number of setpoints. Exits if the recorder lost any (close waits for the writer)."""
     robot = load_robot("panda")
     names = list(robot.joint_names)
     parameters = {"rate_hz": RATE, "max_velocity": robot.max_velocity.tolist(),
@@ -81,31 +83,48 @@ def synthetic_hour(path, hours):
     count = int(hours * 3600 * RATE)
     epoch = time.time_ns()
     omega = 0.5  # rad/s: amplitude 0.2 rad -> 0.1 rad/s, 0.05 rad/s^2
+    msg = JointState(name=names)  # one message, refilled: as the node serializes each once
     with Recorder(path, parameters) as recorder:
         recorder.add_topic("/trajectory_server/joint_setpoints", JointState, qos)
-        for k in range(count):
-            t = k / RATE
-            msg = JointState(name=names, position=(robot.home + 0.2 * np.sin(omega * t)).tolist(),
-                             velocity=[0.2 * omega * np.cos(omega * t)] * len(names))
-            stamp = epoch + k * 1_000_000
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-            recorder.write("/trajectory_server/joint_setpoints", msg, stamp, stamp)
+        for first in range(0, count, 10_000):  # the sines of 10,000 ticks at a time
+            t = np.arange(first, min(first + 10_000, count)) / RATE
+            positions = (robot.home + 0.2 * np.sin(omega * t)[:, None]).tolist()
+            speeds = np.repeat(0.2 * omega * np.cos(omega * t)[:, None], len(names), 1).tolist()
+            for k, position, velocity in zip(range(first, count), positions, speeds):
+                msg.position, msg.velocity = position, velocity
+                stamp = epoch + k * 1_000_000
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+                recorder.write("/trajectory_server/joint_setpoints", serialize_message(msg),
+                               stamp, stamp)
+    if recorder.error is not None or recorder.lost:
+        sys.exit(f"the synthetic recording is incomplete: {recorder.describe()}")
     return count
 
 
 def time_check(hours):
-    """Print how long `check` takes on a synthetic recording of `hours` (its writing not timed)."""
+    """Print how long `check` takes on a synthetic recording of `hours` (its writing not timed),
+    in this process and through the command (`trajectory_server check FILE`, start-up
+    included). A file that does not hold every setpoint written is a failed run."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hour.mcap"
         began = time.monotonic()
         count = synthetic_hour(path, hours)
         written = time.monotonic() - began
         began = time.monotonic()
+        command = subprocess.run([sys.executable, "-m", "trajectory_server", "check", str(path)],
+                                 stdout=subprocess.PIPE, text=True)
+        through_command = time.monotonic() - began
+        began = time.monotonic()
         report = check(path)
         took = time.monotonic() - began
-        print(f"check on a synthetic {hours:g} h recording ({count} setpoints, "
-              f"{os.path.getsize(path) / 1e6:.0f} MB, written in {written:.0f} s): {took:.1f} s "
-              f"({took / hours:.1f} s per hour; target < 10), verdict "
+        if report.truncated or report.setpoint_count != count or command.returncode:
+            sys.exit(f"the synthetic recording holds {report.setpoint_count} of {count} "
+                     f"setpoints (truncated: {report.truncated}); check exited "
+                     f"{command.returncode}:\n{command.stdout}")
+        print(f"check on a synthetic {hours:g} h recording ({count} setpoints, all read back; "
+              f"{os.path.getsize(path) / 1e6:.0f} MB, written in {written:.0f} s): "
+              f"{through_command:.1f} s through the command ({through_command / hours:.1f} s per "
+              f"hour; target < 10), {took:.1f} s in this process; verdict "
               f"{'PASS' if report.passed else 'FAIL'}")
 
 
