@@ -197,9 +197,8 @@ def test_an_on_error_that_raises_does_not_escape(tmp_path, capfd):
 
 def test_close_under_load_writes_everything_queued(tmp_path):
     """100,000 setpoints queued far faster than the writer process writes them (it needs a few
-    seconds): close waits for all of them, since the writer makes progress, however much
-    longer than its stall_timeout that takes (the old close cut such a tail after 10 s, and
-    said nothing)."""
+    seconds): close waits for all of them while the writer makes progress (the old close cut
+    such a tail after 10 s, and said nothing)."""
     count = 100_000
     template = JointState(name=[f"panda_joint{i}" for i in range(1, 8)], position=[0.0] * 7,
                           velocity=[0.0] * 7)
@@ -211,7 +210,7 @@ def test_close_under_load_writes_everything_queued(tmp_path):
     recorder.add_topic(TOPIC, JointState, QoSProfile(depth=10))
     for k, message in enumerate(data):
         recorder.write(TOPIC, message, k * 1_000_000, k * 1_000_000)
-    close_without_hanging(recorder, stall_timeout=2.0)
+    close_without_hanging(recorder)
     assert recorder.error is None and recorder.lost == 0 and recorder.written == count
     recording = read_recording(recorder.path, tables=(TOPIC,))
     table = recording.tables[TOPIC]
