@@ -245,8 +245,8 @@ def ensure_control_msgs():
         CONTROL_STAMP.write_text(wanted)
         return
     started = time.monotonic()
-    log(f"building control_msgs into .venv with {chosen} compilers (about 30 s"
-        f"{'; zig: minutes, 5 the first time on a machine' if chosen == 'zig' else ''})")
+    log(f"building control_msgs into .venv with {chosen} compilers (about a minute"
+        f"{'; with zig 5 the first time on a machine' if chosen == 'zig' else ''})")
     try:
         subprocess.run(PIP + ["install", "--quiet", "-r", str(ROOT / "requirements-build.txt")],
                        check=True)
