@@ -22,6 +22,9 @@ Timing
   whole trajectory is then stretched uniformly, as above, until every limit holds. For two knots,
   and for stop-at-every-knot timing, the result is the exact minimum. A segment in which no joint
   moves lasts MIN_SEGMENT_DURATION.
+* ``method="jerk_limited"`` is timed by ruckig instead, segment by segment (`jerk`): the
+  shortest time under the velocity, acceleration and jerk limits, or the given times where
+  they allow.
 * ``synchronize=True`` is the lecture's normalized movement: one set of knot times for all joints,
   set by the slowest. ``synchronize=False`` is its non-normalized movement: each joint gets its
   own knot times (and its own stretch), arrives on its own and holds; ``duration`` is the longest.
@@ -129,10 +132,10 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     are the lecture's heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot
     accelerations (quintic, jerk_limited; otherwise 0). blend_acceleration: LSPB |acceleration|
     (J,) or scalar, default max_acceleration, else DEFAULT_BLEND_FACTOR times the smallest that
-    fits. pass_through: LSPB pseudo via points so
-    that every waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,)
-    or scalar limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
-    synchronize: all joints start and stop together. See the module docstring for the timing.
+    fits. pass_through: LSPB pseudo via points so that every waypoint is reached exactly at its
+    own time. max_velocity, max_acceleration: (J,) or scalar limits, None or inf for unlimited.
+    on_limit: "scale" or "reject" (given times only). synchronize: all joints start and stop
+    together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
     in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
     accelerations[0], and being physical they are not scaled by a stretch of time. Velocity:

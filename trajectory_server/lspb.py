@@ -66,7 +66,8 @@ def blends(positions, durations, acceleration, start_velocity=None):
             discriminant = reach - 4 * a * d
             # Within rounding of 0 (T = 2 sqrt(|dq| / a), the triangular move that times from
             # the limits give) the blends meet at T/2: t_b = T/2 exactly, not NaN.
-            np.copyto(discriminant, 0.0, where=(discriminant < 0) & (discriminant >= -1e-12 * reach))
+            rounding = (discriminant < 0) & (discriminant >= -1e-12 * reach)
+            np.copyto(discriminant, 0.0, where=rounding)
             tb = np.where(d > 0, T / 2 - np.sqrt(discriminant) / (2 * a), 0.0)
             sign = np.sign(dq[0])
             return Blends(accelerations=np.stack([sign * a, -sign * a]),
