@@ -796,6 +796,8 @@ class TrajectoryServer(Node):
         with self._lock:
             active = self._active or next((p.goal for p in self._pending if p.goal), None)
             recording = self._recording_state
+        if self._recorder is not None:
+            recording = self._recorder.describe()
         values = {"event": "state", "goal_id": str(active.goal_id) if active else "",
                   "client_tag": active.client_tag if active else "",
                   "state": "executing" if active else "idle",
@@ -827,18 +829,26 @@ class TrajectoryServer(Node):
         self._worker.join(timeout=WORKER_STOP_TIMEOUT)
         if self._recorder is not None:
             self._recorder.close()
-            self.get_logger().info(f"recorded to {self._recorder.path}")
+            # ROS has shut down by now (Ctrl-C, SIGTERM): no rosout, so straight to stderr.
+            lost = self._recorder.lost or self._recorder.error is not None
+            print(f"[{'ERROR' if lost else 'INFO'}] [{self.get_name()}]: recorded to "
+                  f"{self._recorder.describe()}", file=sys.stderr, flush=True)
 
     # --- recording -----------------------------------------------------------------------------
 
     def _start_recording(self, endpoints):
-        """A Recorder of every topic the node publishes and subscribes, when `record` is set."""
+        """A Recorder of every topic the node publishes and subscribes, when `record` is set. A
+        record_path no file can be made at (it exists, a read-only folder, ...) does not stop
+        the stream: the node runs without recording and says so (recording_failed)."""
         if not self.get_parameter("record").value:
             return None
-        from .recording import Recorder, RecordingError, default_path
-        path = self.get_parameter("record_path").value or default_path()
+        from .recording import Recorder, RecordingError, record_path_problem
+        path = self.get_parameter("record_path").value
+        problem = record_path_problem(path)
+        if problem:
+            self._recording_failed(problem)
+            return None
         parameters = {name: self.get_parameter(name).value for name in TABLE}
-        self._recording_state = str(path)
         recorder = Recorder(path, parameters, on_error=self._recording_failed)
         for endpoint, qos in endpoints:
             try:
@@ -847,9 +857,6 @@ class TrajectoryServer(Node):
                 self.get_logger().warning(f"not recording {endpoint.topic_name}: {error}")
                 continue
             self._recorded.add(endpoint.topic_name)
-        with self._lock:
-            if recorder.error is None:
-                self._recording_state = str(recorder.path)
         self.get_logger().info(f"recording to {recorder.path}")
         return recorder
 
