@@ -71,7 +71,12 @@ def hostile_joint_goals(h, rng):
             rows = [[0.0, 0.0]]
             rows[0][1] = value
             goals.append(h.goal([J1, J2], [[0.0, -0.8]], [2.0], **{field: rows}))
-        goals.append(h.goal([J1], [[0.1]], [value if value == value else 1e308]))  # times
+    for sec, nanosec in ((2**31 - 1, 0), (2**31 - 1, 999_999_999), (-2**31, 0), (-1, 0),
+                         (0, 2**32 - 1), (1, 1_000_000_000)):  # time_from_start's extremes
+        extreme = h.goal([J1], [[0.1]], [1.0])
+        extreme.points[0].time_from_start.sec = sec
+        extreme.points[0].time_from_start.nanosec = nanosec
+        goals.append(extreme)
     goals.append(h.goal([J1], [[0.1]], [1e9]))                 # 31 years
     goals.append(h.goal([J1], [[0.1], [0.2]], [2.0, 1.0]))
     goals.append(h.goal([J1], [[0.1]], [-1.0]))
@@ -137,8 +142,10 @@ def test_hostile_goals_are_rejected_while_a_goal_runs(ros, harness, server):
     settle(h)
     start_q, _ = h.last_state()
     rss_before = rss_bytes(server.pid)
+    plans = len(h.plans)
     running = h.client.publish(h.goal([J3], [[0.4], [-0.4]], [8.0, 16.0]))
     assert h.accepted(running)["event"] == "accepted"
+    assert h.spin_until(lambda: len(h.plans) > plans, 10)  # published after `accepted`
     plan_msg = h.plans[-1]
     rng = np.random.default_rng(11)
     goals = hostile_joint_goals(h, rng) + hostile_cartesian_goals(h)

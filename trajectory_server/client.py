@@ -6,6 +6,7 @@ import uuid
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 
@@ -34,6 +35,7 @@ class GoalClient:
                                             qos)
         self._lines = node.create_publisher(MultiDOFJointTrajectory,
                                             f"{self.server}/cartesian_trajectory", qos)
+        self._poses = node.create_publisher(PoseStamped, f"{self.server}/pose_goal", qos)
         self.statuses = []
         node.create_subscription(DiagnosticStatus, f"{self.server}/status",
                                  lambda msg: self.statuses.append(status_values(msg)), qos)
@@ -52,13 +54,14 @@ class GoalClient:
 
     def publish(self, goal):
         """Publish a goal tagged with a unique client_tag; return the tag. Joint goals carry it
-        as header.frame_id; Cartesian goals (MultiDOFJointTrajectory), whose header.frame_id
-        names the frame of their poses, as a '#' suffix to it."""
+        as header.frame_id; Cartesian goals (MultiDOFJointTrajectory, PoseStamped), whose
+        header.frame_id names the frame of their poses, as a '#' suffix to it."""
         unique = f"{self.node.get_name()}-{uuid.uuid4().hex[:12]}"
-        if isinstance(goal, MultiDOFJointTrajectory):
+        if isinstance(goal, (MultiDOFJointTrajectory, PoseStamped)):
             if "#" not in goal.header.frame_id:
                 goal.header.frame_id = f"{goal.header.frame_id}#{unique}"
-            self._lines.publish(goal)
+            (self._lines if isinstance(goal, MultiDOFJointTrajectory) else
+             self._poses).publish(goal)
         else:
             goal.header.frame_id = goal.header.frame_id or unique
             self._goals.publish(goal)
