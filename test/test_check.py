@@ -19,12 +19,14 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 import trajectory_server.check as check_module
 from trajectory_server.check import SETPOINTS, _Setpoints, check, main
 from trajectory_server.interpolation import plan, stop
+from trajectory_server.jerk import brake as jerk_brake
 from trajectory_server.recording import Recorder, read_recording
 
 NODE = "/cell/arm"  # a namespaced node: topics are matched by suffix
 JOINTS = ["j1", "j2", "j3"]
 MAX_VELOCITY = np.array([2.0, 1.5, 2.5])       # rad/s
 MAX_ACCELERATION = np.array([10.0, 8.0, 12.0])  # rad/s^2
+MAX_JERK = np.array([200.0, 150.0, 250.0])      # rad/s^3
 RATE = 100.0                                    # Hz
 EPOCH_NS = 1_700_000_000_123_456_789            # the stream's tick 0, on the ROS clock
 START = np.array([0.0, -0.5, 0.3])              # rad
@@ -71,46 +73,71 @@ class Run:
              then="succeeded"):
         """Accept a goal to `target` at the next tick and stream it: to its end (succeeded),
         or for `run_for` seconds, then `then` = "preempted" (the next goal continues from the
-        state) or "canceled" (brake at max_acceleration)."""
+        state), "canceled" or "aborted" (brake: jerk-limited after a jerk_limited goal, else
+        at max_acceleration)."""
         self.goal_id += 1
         knots = np.array([self.q, target])
         moving = np.any(self.qd != 0)
+        jerk_limited = method == "jerk_limited"
         trajectory = plan(knots, times, method=method,
                           max_velocity=MAX_VELOCITY * limit_scale,
                           max_acceleration=MAX_ACCELERATION * limit_scale,
                           start_velocity=self.qd if moving else None,
-                          start_acceleration=self.qdd if moving and method == "quintic"
-                          else None)
+                          start_acceleration=self.qdd if moving and method in (
+                              "quintic", "jerk_limited") else None,
+                          max_jerk=MAX_JERK * limit_scale if jerk_limited else None)
         start_k = self.k
         self.status("accepted", self.goal_id, interpolator=method,
                     duration=f"{trajectory.duration:.9g}", time_scale="1",
                     start=f"{tick_ns(start_k) / 1e9:.9f}")
         self.planned(trajectory, start_k)
-        end = trajectory.duration if run_for is None else run_for
+        if run_for is None:
+            self.stream(trajectory, trajectory.duration)
+            self.status("succeeded", self.goal_id)
+            return
+        self.stream(trajectory, run_for, include_end=False)
+        if then == "preempted":
+            self.status("preempted", self.goal_id, level=1)
+            return
+        self.status(then, self.goal_id, level=1 if then == "canceled" else 2)
+        brake = jerk_brake(self.q, self.qd, self.qdd, MAX_ACCELERATION, MAX_JERK) \
+            if jerk_limited else stop(self.q, self.qd, MAX_ACCELERATION)
+        self.stream(brake, brake.duration)
+
+    def stream(self, trajectory, seconds, include_end=True):
+        """Setpoints of `trajectory` from the next tick on: up to `seconds` (the first tick at
+        or after it included, then at rest there), or before it (the state there kept, for
+        the motion that continues from it)."""
+        start_k = self.k
         while True:
             t = (tick_ns(self.k) - tick_ns(start_k)) * 1e-9
             q, qd, qdd = (x[0] for x in trajectory.sample([t]))
-            if run_for is not None and t >= run_for:
+            if not include_end and t >= seconds:
                 self.q, self.qd, self.qdd = q, qd, qdd
-                break
-            self.setpoint(q, qd)
-            if t >= end:
-                self.q, self.qd, self.qdd = q, np.zeros(3), np.zeros(3)
-                self.status("succeeded", self.goal_id)
                 return
-        if then == "canceled":
-            self.status("canceled", self.goal_id, level=1)
-            brake = stop(self.q, self.qd, MAX_ACCELERATION)
-            brake_k = self.k
-            while True:
-                t = (tick_ns(self.k) - tick_ns(brake_k)) * 1e-9
-                q, qd, _ = (x[0] for x in brake.sample([t]))
-                self.setpoint(q, qd)
-                if t >= brake.duration:
-                    break
-            self.q, self.qd, self.qdd = q, np.zeros(3), np.zeros(3)
-        else:
-            self.status("preempted", self.goal_id, level=1)
+            self.setpoint(q, qd)
+            if t >= seconds:
+                self.q, self.qd, self.qdd = q, np.zeros(3), np.zeros(3)
+                return
+
+    def profile(self, sample, seconds, interpolator):
+        """A goal streamed from sample(t) -> (q, qd) at t = 0 .. `seconds` on the grid (not a
+        plan of ours: a known function), ending the recording where it ends."""
+        self.goal_id += 1
+        self.status("accepted", self.goal_id, interpolator=interpolator,
+                    duration=f"{seconds:.9g}", time_scale="1",
+                    start=f"{tick_ns(self.k) / 1e9:.9f}")
+        msg = JointTrajectory(joint_names=JOINTS)
+        msg.header.stamp = stamp(tick_ns(self.k))
+        for t in (0.0, seconds):
+            ns = round(t * 1e9)
+            msg.points.append(JointTrajectoryPoint(
+                positions=sample(t)[0].tolist(),
+                time_from_start=Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)))
+        self.events.append(("/planned_trajectory", msg, tick_ns(self.k) - 1_000_000))
+        for k in range(round(seconds * RATE) + 1):
+            self.setpoint(*sample(k / RATE))
+        self.status("succeeded", self.goal_id)
 
     def planned(self, trajectory, start_k):
         msg = JointTrajectory(joint_names=JOINTS)
@@ -283,7 +310,7 @@ def test_goal_not_reached(tmp_path, capsys):
     plan_msg = next(e[1] for e in run.events if e[0] == "/planned_trajectory")
     plan_msg.points[-1].positions[2] += 0.01  # the plan says 10 mrad further than streamed
     failed, out = failed_checks(run.write(tmp_path / "short.mcap"), capsys)
-    assert failed == {"goals reached, preempted or canceled"}
+    assert failed == {"goals reached, preempted, canceled or aborted"}
     assert "not reached" in out and "j3" in out
 
 
@@ -292,7 +319,7 @@ def test_goal_without_final_status(tmp_path, capsys):
     run.events = [e for e in run.events
                   if not (e[0] == "/status" and e[1].message == "succeeded")]
     failed, out = failed_checks(run.write(tmp_path / "silent.mcap"), capsys)
-    assert failed == {"goals reached, preempted or canceled"}
+    assert failed == {"goals reached, preempted, canceled or aborted"}
     assert "no final status" in out
 
 
@@ -342,7 +369,7 @@ def test_setpoints_of_another_layout_are_decoded_one_by_one(clean, tmp_path):
     msg.header.frame_id = "base"  # one setpoint longer than the rest
     report = check(run.write(tmp_path / "frames.mcap"))
     assert report.passed, report.format()
-    assert report.peaks == check(clean).peaks
+    assert report.to_dict()["peaks"] == check(clean).to_dict()["peaks"]  # nan: None
     assert report.setpoint_count == check(clean).setpoint_count
 
 
@@ -384,21 +411,27 @@ def test_setpoint_arrays_are_the_values_written(tmp_path, frame_id, cut):
     assert qd.tolist() == [list(m.velocity) for _, m, _ in written]
 
 
-def test_segments_give_the_report_of_one_pass(tmp_path, monkeypatch):
+@pytest.mark.parametrize("in_order", [True, False])
+def test_segments_give_the_report_of_one_pass(tmp_path, monkeypatch, in_order):
     """The motion checks run MOTION_SEGMENT pairs at a time: counts, the worst sample, peaks
-    and notes come out as over all pairs at once, whatever the segment size."""
+    and notes come out as over all pairs at once, whatever the segment size; with every stamp
+    in order (slices) and with two swapped (gathers of the pairs with time between)."""
     run = clean_run()
     indices = run.setpoint_events()
     for k, joint, jump in ((10, 1, 0.05), (11, 0, 0.02), (200, 2, 0.08), (201, 2, 0.08)):
         run.events[indices[k]][1].position[joint] += jump
-    run.events[indices[12]], run.events[indices[13]] = run.events[indices[13]], \
-        run.events[indices[12]]
+    if not in_order:
+        run.events[indices[12]], run.events[indices[13]] = run.events[indices[13]], \
+            run.events[indices[12]]
     run.goal(START, method="linear")
-    path = run.write(tmp_path / "faults.mcap")
+    run.goal(START + [0.3, 0.2, 0.1], method="jerk_limited")
+    run.events[run.setpoint_events()[-20]][1].position[0] += 1e-4  # inside the jerk_limited goal
+    path = run.write(tmp_path / "faults.mcap", max_jerk=MAX_JERK.tolist())
     one_pass = check(path, {"max_acceleration": 9.0}).to_dict()
     assert {c["name"] for c in one_pass["checks"] if not c["passed"]} >= {
         "position continuity", "velocity (position differences)",
-        "acceleration (velocity differences)", "acceleration (position differences)"}
+        "acceleration (velocity differences)", "acceleration (position differences)",
+        "jerk (position differences)"}
     for size in (1, 2, 3, 7, 50):
         monkeypatch.setattr(check_module, "MOTION_SEGMENT", size)
         assert check(path, {"max_acceleration": 9.0}).to_dict() == one_pass
@@ -440,3 +473,159 @@ def test_messages_the_recorder_dropped_fail_the_check(clean, tmp_path, capsys):
     assert "3 of" in report.checks[0].detail
     assert main([str(edited)]) == 1
     assert [c for c in check(clean).checks if c.name.startswith("no messages dropped")][0].passed
+
+
+# --- jerk ----------------------------------------------------------------------------------------
+
+CUBIC = np.array([[0.0, -0.5, 0.3], [0.1, 0.0, -0.2], [0.2, 1.0, -0.5], [0.5, -0.8, 0.3]])
+"""q(t) = CUBIC[0] + CUBIC[1] t + CUBIC[2] t^2 + CUBIC[3] t^3 per joint (rad, t in s), within
+the limits over 1 s: its jerk is 6 CUBIC[3] exactly."""
+
+
+def cubic(t):
+    powers = t ** np.arange(4)
+    return powers @ CUBIC, np.array([0.0, 1.0, 2 * t, 3 * t * t]) @ CUBIC
+
+
+def jerk_run(path, sample, interpolator="jerk_limited", seconds=1.0, **parameters):
+    run = Run()
+    run.profile(sample, seconds, interpolator)
+    return run.write(path, **parameters)
+
+
+def jerk_checks(report):
+    return {c.name: c for c in report.checks if c.name.startswith("jerk")}
+
+
+def test_the_jerk_of_a_cubic_is_6_a3_from_velocities_and_from_positions(tmp_path, capsys):
+    exact = 6 * np.abs(CUBIC[3])
+    path = jerk_run(tmp_path / "cubic.mcap", cubic, max_jerk=(exact * 1.005).tolist())
+    report = check(path)
+    assert report.passed, report.format()
+    for key in ("velocity_jerk", "position_jerk", "velocity_jerk_checked",
+                "position_jerk_checked"):
+        np.testing.assert_allclose(report.peaks[key], exact, rtol=1e-7)
+    assert set(jerk_checks(report)) == {"jerk (velocity differences)",
+                                        "jerk (position differences)"}
+    assert "inside 1 jerk_limited goal(s): peak 4.8 rad/s^3 (j2)" in \
+        jerk_checks(report)["jerk (velocity differences)"].detail
+    assert main([str(path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(data["peaks"]["position_jerk"], exact, rtol=1e-7)
+    assert data["limits"]["max_jerk"] == pytest.approx((exact * 1.005).tolist())
+
+
+def test_a_jerk_above_max_jerk_fails_inside_jerk_limited_goals_only(tmp_path, capsys):
+    """max_jerk 2 % under the cubic's exact jerk on j2: beyond the 1 % allowed."""
+    exact = 6 * np.abs(CUBIC[3])
+    low = (exact * [1.5, 1 / 1.02, 1.5]).tolist()
+    path = jerk_run(tmp_path / "jerky.mcap", cubic, max_jerk=low)
+    failed, out = failed_checks(path, capsys)
+    assert failed == {"jerk (velocity differences)", "jerk (position differences)"}
+    assert "j2" in jerk_checks(check(path))["jerk (position differences)"].detail
+    assert check(path, {"max_jerk": exact[1] * 1.009}).passed  # within 1 %
+    assert main([str(path), "--max-jerk", "6,5,6"]) == 0
+    assert main([str(path), "--max-jerk", "6,4,6"]) == 1
+    capsys.readouterr()
+    # the same motion in a quintic goal: its jerk is reported, not checked
+    quintic = check(jerk_run(tmp_path / "quintic.mcap", cubic, "quintic", max_jerk=low))
+    assert quintic.passed, quintic.format()
+    np.testing.assert_allclose(quintic.peaks["position_jerk"], exact, rtol=1e-7)
+    assert np.isnan(quintic.peaks["position_jerk_checked"]).all()
+    assert any("no jerk_limited goal" in note for note in quintic.notes)
+    # a recording without max_jerk (made before the node had it): reported, not checked
+    unlimited = check(jerk_run(tmp_path / "old.mcap", cubic))
+    assert unlimited.passed and not jerk_checks(unlimited)
+    assert any("no max_jerk recorded" in note for note in unlimited.notes)
+
+
+def bang_bang(jerk, switches):
+    """sample(t) -> (q, qd) of a motion from rest at 0 whose jerk is +jerk, -jerk, +jerk, ...
+    (J,) rad/s^3, switching sign at `switches` (s): a piecewise cubic, continuous in position,
+    velocity and acceleration, integrated phase by phase in closed form."""
+    states, sign, begin = [], 1.0, 0.0
+    q, v, a = START.copy(), np.zeros(3), np.zeros(3)
+    for end in [*switches, np.inf]:
+        states.append((begin, q, v, a, sign * jerk))
+        tau = end - begin
+        if np.isfinite(tau):
+            j = sign * jerk
+            q, v, a = (q + v * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6,
+                       v + a * tau + j * tau ** 2 / 2, a + j * tau)
+        sign, begin = -sign, end
+
+    def sample(t):
+        begin, q, v, a, j = next(s for s in reversed(states) if s[0] <= t)
+        tau = t - begin
+        return (q + v * tau + a * tau ** 2 / 2 + j * tau ** 3 / 6,
+                v + a * tau + j * tau ** 2 / 2)
+    return sample
+
+
+def test_a_jerk_switch_between_the_ticks_shows_no_more_than_the_limit(tmp_path):
+    """+J, -J, +J with switches off the grid: a step of 2 J between two constant-jerk phases;
+    the differences across it are weighted means of the jerk, so they stay within J (they are
+    J exactly inside a phase)."""
+    jerk = np.array([50.0, 40.0, 60.0])
+    sample = bang_bang(jerk, [0.1234, 0.3701])
+    path = jerk_run(tmp_path / "bang.mcap", sample, seconds=0.5, max_jerk=jerk.tolist())
+    report = check(path)
+    assert report.passed, report.format()
+    for key in ("velocity_jerk", "position_jerk"):
+        peak = np.array(report.peaks[key])
+        assert np.all(peak <= jerk * (1 + 1e-9)) and np.all(peak >= jerk * (1 - 1e-7))
+    # and the smeared differences are there: between -J and J, not only +-J
+    _, qd = np.array([sample(k / RATE) for k in range(51)]).transpose(1, 0, 2)
+    second = np.diff(qd, n=2, axis=0) * RATE ** 2
+    assert np.any(np.abs(second[:, 0]) < 0.9 * jerk[0])
+
+
+def test_jerk_limited_goals_preempted_and_canceled_keep_max_jerk(tmp_path):
+    """Goals of our own jerk_limited planner: one preempted mid-motion by another (from its
+    moving state, acceleration included), a cancel with the jerk-limited brake, an abort.
+    Between two jerk_limited goals the switch is checked; a quintic goal is not."""
+    run = Run()
+    run.hold(0.2)
+    run.goal(START + [0.8, -0.4, 0.5], method="jerk_limited", run_for=0.4, then="preempted")
+    run.goal(START + [-0.3, 0.2, 0.1], method="jerk_limited")
+    run.goal(START + [0.5, 0.5, 0.5], method="jerk_limited", run_for=0.3, then="canceled")
+    run.goal(START, method="jerk_limited", run_for=0.35, then="aborted")
+    run.goal(START + [0.1, 0.1, 0.1])  # quintic
+    run.hold(0.2)
+    path = run.write(tmp_path / "jerk.mcap", max_jerk=MAX_JERK.tolist())
+    report = check(path)
+    assert report.passed, report.format()
+    assert [g.verdict for g in report.goals] == ["preempted", "reached", "canceled", "aborted",
+                                                 "reached"]
+    assert "1 aborted" in report.checks[-1].detail
+    for key in ("velocity_jerk_checked", "position_jerk_checked"):
+        peak = np.array(report.peaks[key])
+        assert np.all(peak <= MAX_JERK * (1 + 1e-9)) and np.all(peak > 0.9 * MAX_JERK)
+    # a brake at max_acceleration after a jerk_limited goal steps the acceleration: caught
+    stepped = Run()
+    stepped.hold(0.2)
+    stepped.goal(START + [0.5, 0.5, 0.5], method="jerk_limited", run_for=0.3, then="preempted")
+    brake = stop(stepped.q, stepped.qd, MAX_ACCELERATION)
+    stepped.stream(brake, brake.duration)
+    stepped.hold(0.2)
+    report = check(stepped.write(tmp_path / "stepped.mcap", max_jerk=MAX_JERK.tolist()))
+    assert {c.name for c in report.checks if not c.passed} == {
+        "jerk (velocity differences)", "jerk (position differences)"}
+
+
+def test_the_plots_jerk_panel_takes_the_velocities_second_differences():
+    from trajectory_server.plotting import second_differences
+    t = np.arange(101) / RATE
+    t[50:] += 0.0037  # a longer step: the divided difference is exact for any spacing
+    qd = np.array([cubic(x)[1] for x in t])
+    jerk = second_differences(qd, t)
+    assert np.isnan(jerk[[0, -1]]).all()
+    np.testing.assert_allclose(jerk[1:-1], np.broadcast_to(6 * CUBIC[3], (99, 3)), rtol=1e-8)
+
+
+@pytest.mark.parametrize("value", ["fast", [1.0, "x", 2.0], {"a": 1}, [1.0, math.nan, 2.0]])
+def test_a_recorded_limit_that_is_no_number_cannot_be_checked(tmp_path, capsys, value):
+    path = jerk_run(tmp_path / "odd.mcap", cubic, max_jerk=value)
+    assert main([str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "max_jerk" in err and "Traceback" not in err

@@ -1,8 +1,8 @@
 """`trajectory_server check RUN.mcap`: verify a recorded run offline, from the file alone.
 
 The limits come from the recording's `trajectory_server` metadata (max_velocity and
-max_acceleration per joint times velocity_scaling and acceleration_scaling, rate_hz,
-goal_position_tolerance); options override them. The checks, on the setpoints
+max_acceleration per joint times velocity_scaling and acceleration_scaling, max_jerk per joint,
+rate_hz, goal_position_tolerance); options override them. The checks, on the setpoints
 (`.../joint_setpoints`, sensor_msgs/JointState; time = header.stamp) and the goals (`.../status`,
 `.../planned_trajectory`):
 
@@ -15,14 +15,21 @@ goal_position_tolerance); options override them. The checks, on the setpoints
 * velocity within max_velocity, as recorded and as position differences over dt;
 * acceleration within max_acceleration, as recorded-velocity differences and as second divided
   differences of the positions (not inside linear goals, whose velocity jumps by design);
+* jerk (JointState carries no accelerations): second divided differences of the recorded
+  velocities and third divided differences of the positions, reported per joint everywhere
+  (but inside linear goals) and checked against max_jerk inside jerk_limited goals only (from
+  a goal's start to the next goal's: its hold, and the jerk-limited brake after a cancel or an
+  abort, included); the other interpolators do not bound jerk;
 * every accepted goal reached its last planned point within goal_position_tolerance at its end
-  time, or was preempted or canceled, as its final status says.
+  time, or was preempted, canceled or aborted, as its final status says.
 
 A difference quotient is the mean of the derivative over its interval (a second divided
-difference: a positively weighted mean of the acceleration), so it cannot exceed a limit that
-the trajectory itself respects; only floating-point rounding of the recorded values
-(ROUNDING, far above what sampling a polynomial loses) and the planner's relative tolerance are
-allowed on top (RELATIVE_TOLERANCE). Radians, seconds; stamps are integer nanoseconds.
+difference: a positively weighted mean of the acceleration; a third one, of the jerk), so it
+cannot exceed a limit that the trajectory itself respects: at a switch between two phases of
+constant jerk it shows a value between the two, not more. Only floating-point rounding of the
+recorded values (ROUNDING, far above what sampling a polynomial loses) and the planner's
+relative tolerance are allowed on top (RELATIVE_TOLERANCE, JERK_RELATIVE_TOLERANCE).
+Radians, seconds; stamps are integer nanoseconds.
 Exit codes of `main`: 0 PASS, 1 a violation, 2 a file that cannot be checked.
 """
 
@@ -36,6 +43,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .messages import key_values, stamp_ns
 from .recording import RecordingError, read_recording
 
 CDR_HEADER = 4  # bytes of CDR encapsulation header before the body
@@ -46,7 +54,10 @@ ROUNDING = 1e-10
 """rad for positions, rad/s for velocities: the rounding error allowed on each recorded value
 in the difference quotients (a sampled polynomial is off by ~1e-15 rad)."""
 RELATIVE_TOLERANCE = 1e-9
-"""Relative margin on every limit (the planner holds them to 1e-12)."""
+"""Relative margin on the velocity and acceleration limits (the planner holds them to 1e-12)."""
+JERK_RELATIVE_TOLERANCE = 0.01
+"""Relative margin on max_jerk: the 1 % the jerk_limited planner's tests allow its finite
+differences (measured on the node's recordings: within 1e-9)."""
 GRID_TOLERANCE_NS = 1000
 """ns: how far a stamp may be off the grid first stamp + k/rate_hz (the node rounds to 1 ns)."""
 END_TOLERANCE_NS = 1000
@@ -56,7 +67,12 @@ STATUS_GRACE = 0.5
 """Seconds: a goal that ends this long before the last setpoint must have its final status."""
 DEFAULT_GOAL_TOLERANCE = 1e-3
 """rad: the node's default goal_position_tolerance, used if the recording has none."""
-FINAL_EVENTS = ("succeeded", "preempted", "canceled")
+FINAL_EVENTS = ("succeeded", "preempted", "canceled", "aborted")
+ENDED_EARLY = ("preempted", "canceled", "aborted")
+"""Final events of a goal that ended before its plan did: valid outcomes, not violations (the
+node aborts a goal on a tracking error or an action tolerance violation, and brakes)."""
+JERK_LIMITED = "jerk_limited"
+"""The interpolator whose goals bound jerk (their `accepted` status's `interpolator`)."""
 MOTION_SEGMENT = 32768
 """Setpoint pairs per pass of the motion checks: few enough for the temporaries to stay in the
 CPU cache (over all pairs at once, page faults and memory traffic took most of the time)."""
@@ -111,7 +127,9 @@ class Report:
         data["passed"] = self.passed
         data["verdict"] = "PASS" if self.passed else "FAIL"
         data["tolerances"] = {"position_step_rad": POSITION_TOLERANCE, "rounding": ROUNDING,
-                              "relative": RELATIVE_TOLERANCE, "grid_ns": GRID_TOLERANCE_NS}
+                              "relative": RELATIVE_TOLERANCE,
+                              "jerk_relative": JERK_RELATIVE_TOLERANCE,
+                              "grid_ns": GRID_TOLERANCE_NS}
         return _finite(data)
 
     def format(self):
@@ -140,6 +158,14 @@ class Report:
               _num(p["position_velocity"][j]), _num(lim["max_acceleration"][j]),
               _num(p["velocity_acceleration"][j]), _num(p["position_acceleration"][j])]
              for j, name in enumerate(self.joints)]) + "  (rad/s, rad/s^2)"]
+        jmax = lim.get("max_jerk") or [None] * len(self.joints)
+        lines += ["", _table(
+            ["joint", "max_jerk", "peak |d2v/dt2|", "peak |d3q/dt3|",
+             f"in {JERK_LIMITED} goals: |d2v/dt2|", "|d3q/dt3|"],
+            [[name, "-" if jmax[j] is None else _num(jmax[j]),
+              *(_num(p[key][j]) for key in ("velocity_jerk", "position_jerk",
+                                            "velocity_jerk_checked", "position_jerk_checked"))]
+             for j, name in enumerate(self.joints)]) + "  (rad/s^3)"]
         if self.goals:
             lines += ["", _table(
                 ["goal", "client_tag", "interpolator", "start [s]", "duration [s]", "outcome",
@@ -158,6 +184,9 @@ class Report:
 
 
 def _num(value):
+    """A limit or peak for a table: inf, - (none: no such samples), or 4 decimals."""
+    if value is not None and math.isnan(value):
+        return "-"
     return "inf" if value is None or math.isinf(value) else f"{value:.4f}"
 
 
@@ -178,10 +207,6 @@ def _finite(value):
     return value
 
 
-def _stamp_ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 def _seconds_ns(text):
     """A decimal seconds string ('1700000000.123456789') as exact integer nanoseconds."""
     try:
@@ -191,8 +216,13 @@ def _seconds_ns(text):
 
 
 def _per_joint(value, joints, name):
-    """A scalar or per-joint list as a float array over `joints`."""
-    values = np.atleast_1d(np.asarray(value, dtype=float))
+    """A scalar or per-joint list as a float array over `joints` (CheckError if it is not)."""
+    try:
+        values = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise CheckError(f"{name} is {value!r}: not a number or a list of numbers") from None
+    if np.isnan(values).any():  # a NaN limit would let every value pass
+        raise CheckError(f"{name} is {value!r}: NaN is no limit")
     if values.size == 1:
         return np.full(len(joints), float(values[0]))
     if values.size != len(joints):
@@ -203,22 +233,25 @@ def _per_joint(value, joints, name):
 
 def _limits(parameters, overrides, joints, stamps_ns, notes):
     """Effective limits: the recorded parameters (times the scalings), or the overrides as
-    given."""
-    def recorded(name, scale):
+    given; max_jerk None if neither has it (recordings made before the node had it)."""
+    def recorded(name, scale=None, required=True):
         if name in overrides:
             return _per_joint(overrides[name], joints, name)
         value = parameters.get(name)
         if value is None or (isinstance(value, list) and not value):
+            if not required:
+                return None
             raise CheckError(f"the recording has no {name} (no trajectory_server metadata?); "
                              f"give --{name.replace('_', '-')}")
         values = _per_joint(value, joints, name)
         recorded_joints = parameters.get("joint_names") or []
         if sorted(recorded_joints) == sorted(joints) and len(recorded_joints) == len(values):
             values = values[[recorded_joints.index(n) for n in joints]]
-        return values * float(parameters.get(scale, 1.0))
+        return values * float(parameters.get(scale, 1.0) if scale else 1.0)
 
     vmax = recorded("max_velocity", "velocity_scaling")
     amax = recorded("max_acceleration", "acceleration_scaling")
+    jmax = recorded("max_jerk", required=False)
     tolerance = overrides.get("goal_position_tolerance",
                               parameters.get("goal_position_tolerance"))
     if tolerance is None:
@@ -229,11 +262,11 @@ def _limits(parameters, overrides, joints, stamps_ns, notes):
         steps = np.diff(stamps_ns)
         rate_hz = 1e9 / float(np.median(steps[steps > 0])) if np.any(steps > 0) else 1.0
         notes.append(f"no rate_hz recorded: using {rate_hz:.6g} Hz from the median stamp step")
-    overridden = [n for n in ("max_velocity", "max_acceleration", "goal_position_tolerance")
-                  if n in overrides]
+    overridden = [n for n in ("max_velocity", "max_acceleration", "max_jerk",
+                              "goal_position_tolerance") if n in overrides]
     if overridden:
         notes.append(f"overridden: {', '.join(overridden)} (used as given)")
-    return vmax, amax, float(tolerance), float(rate_hz)
+    return vmax, amax, jmax, float(tolerance), float(rate_hz)
 
 
 class _Layout(NamedTuple):
@@ -372,7 +405,7 @@ class _Setpoints:
                     f"{list(msg.name)} and {len(msg.position)} positions; the first had "
                     f"{self.joints}")
                 return
-            self.stamps[k] = _stamp_ns(msg.header.stamp)
+            self.stamps[k] = stamp_ns(msg.header.stamp)
             self.positions[k] = msg.position
             if len(msg.velocity) == len(self.joints):
                 self.velocities[k] = msg.velocity
@@ -382,8 +415,9 @@ class _Setpoints:
 
 def check(path, overrides=None):
     """Check one recording; a Report. Raises RecordingError or CheckError for a file that
-    cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2): a value
-    or one per joint, used as given; goal_position_tolerance (rad); max_missed_ticks (0);
+    cannot be checked. `overrides`: max_velocity (rad/s), max_acceleration (rad/s^2),
+    max_jerk (rad/s^3, checked inside jerk_limited goals): a value or one per joint, used as
+    given; goal_position_tolerance (rad); max_missed_ticks (0);
     machine_stalls: (begin_ns, end_ns) windows, on the clock of the stamps, in which a
     MachineWatch beside the node missed ticks too: the ticks the stream missed inside one (give
     or take a period) are the machine's, reported but not counted against max_missed_ticks."""
@@ -399,12 +433,13 @@ def check(path, overrides=None):
     stamps, log_times, q, qd = setpoints.columns()
     joints = setpoints.joints
     notes = []
-    vmax, amax, goal_tolerance, rate_hz = _limits(recording.parameters, overrides, joints,
-                                                  stamps, notes)
+    vmax, amax, jmax, goal_tolerance, rate_hz = _limits(recording.parameters, overrides,
+                                                        joints, stamps, notes)
     origin = int(stamps[0])
     report = Report(str(path), recording.truncated, setpoints.topic, joints, len(stamps),
                     (int(stamps[-1]) - origin) * 1e-9,
                     {"max_velocity": vmax.tolist(), "max_acceleration": amax.tolist(),
+                     "max_jerk": None if jmax is None else jmax.tolist(),
                      "goal_position_tolerance": goal_tolerance, "rate_hz": rate_hz},
                     {}, {}, notes=notes)
     _recorder_check(recording.closing, report)
@@ -420,8 +455,10 @@ def check(path, overrides=None):
     report.rate = _rate(stamps, log_times, rate_hz, increasing, report,
                         int(overrides.get("max_missed_ticks", 0)),
                         overrides.get("machine_stalls", ()))
-    linear, goals = _check_goals(recording, stamps, q, joints, goal_tolerance, report)
-    _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report)
+    linear, jerk_limited, goals = _check_goals(recording, stamps, q, joints, goal_tolerance,
+                                               report)
+    _check_motion(stamps, q, qd, (vmax, amax, jmax), increasing, (linear, jerk_limited),
+                  report)
     report.checks.append(goals)
     return report
 
@@ -514,14 +551,7 @@ def _missed_inside(before_ns, missed, period_ns, windows):
     """How many of the missed ticks lie inside one of the (begin_ns, end_ns) windows widened by
     a period each side: after the setpoint stamped before_ns[i], ticks before_ns[i] + m*period
     for m = 1 .. missed[i] were missed."""
-    margin = round(period_ns)
-    widened = sorted((int(begin) - margin, int(end) + margin) for begin, end in windows)
-    merged = []
-    for begin, end in widened:  # overlapping windows once
-        if merged and begin <= merged[-1][1]:
-            merged[-1][1] = max(merged[-1][1], end)
-        else:
-            merged.append([begin, end])
+    merged = _merged(windows, round(period_ns))  # overlapping windows once
     gaps = missed > 0
     before_ns, missed = before_ns[gaps], missed[gaps]
     inside = 0
@@ -532,15 +562,81 @@ def _missed_inside(before_ns, missed, period_ns, windows):
     return inside
 
 
-def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
-    """Position continuity, velocity and acceleration checks; per-joint peaks. Evaluated
-    MOTION_SEGMENT pairs of setpoints at a time."""
+class _Level(NamedTuple):
+    """The divided differences of one order over a segment's pairs of setpoints: entry c
+    differences entries lo[c] and hi[c] of the order below (of the setpoints, for the first
+    order); `begin`, `end`: the stamps (ns) of its first and last setpoint, `at`: the one a
+    violation is reported at; `span`: (n, 1) s from first to last; `rounding`: (n, 1) how far
+    rounding of ROUNDING in each recorded value moves it (k! times the k-th difference: a
+    factor k for each order); `owned`: how many, from the first, begin in the segment's own
+    pairs (the rest are the next segment's); `keys`: the index of each one's first setpoint,
+    or None where every pair is contiguous (then lo and hi are slices)."""
+    order: int
+    lo: object
+    hi: object
+    begin: np.ndarray
+    end: np.ndarray
+    at: np.ndarray
+    span: np.ndarray
+    rounding: np.ndarray
+    owned: int
+    keys: object
+
+    def of(self, values):
+        """The order's differences of `values` (the order below's, or the setpoints')."""
+        return self.order * (values[self.hi] - values[self.lo]) / self.span
+
+    def next(self, boundary):
+        """The order above: differences of consecutive entries of this one (no gap between
+        them); `boundary`: the index of the first setpoint past the segment's own pairs."""
+        count = len(self.begin)
+        if self.keys is None:
+            lo, hi, keys = slice(0, max(count - 1, 0)), slice(1, count), None
+            owned = min(MOTION_SEGMENT, max(count - 1, 0))
+        else:
+            lo = np.flatnonzero(np.diff(self.keys) == 1)
+            hi, keys = lo + 1, self.keys[lo]
+            owned = int(np.searchsorted(keys, boundary))
+        begin, end = self.begin[lo], self.end[hi]
+        span = (end - begin)[:, None] * 1e-9
+        order = self.order + 1
+        return _Level(order, lo, hi, begin, end, self.begin[hi], span,
+                      order * (self.rounding[lo] + self.rounding[hi]) / span, owned, keys)
+
+
+def _levels(stamps, every, a, contiguous):
+    """The first three orders of divided differences over the segment of pairs (i, i+1)
+    every[a:a + MOTION_SEGMENT], with the two pairs after it (the second and third differences
+    that begin in the segment end there)."""
+    stop = min(a + MOTION_SEGMENT + 2, len(every))
+    rows = slice(a, stop) if contiguous else every[a:stop]
+    after = slice(a + 1, stop + 1) if contiguous else rows + 1
+    begin, end = stamps[rows], stamps[after]
+    span = (end - begin)[:, None] * 1e-9
+    first = _Level(1, rows, after, begin, end, begin, span, 2 * ROUNDING / span,
+                   min(MOTION_SEGMENT, len(begin)), None if contiguous else rows)
+    boundary = every[a + MOTION_SEGMENT] if a + MOTION_SEGMENT < len(every) else len(stamps)
+    second = first.next(boundary)
+    return first, second, second.next(boundary)
+
+
+def _check_motion(stamps, q, qd, limits, increasing, windows, report):
+    """Position continuity, velocity, acceleration and jerk checks; per-joint peaks.
+    `limits`: max_velocity, max_acceleration (J,), max_jerk (J,) or None; `windows`: the
+    (start, end) ns of the linear goals (no acceleration checked) and of the jerk_limited ones
+    (jerk checked). Evaluated MOTION_SEGMENT pairs of setpoints at a time."""
+    vmax, amax, jmax = limits
+    linear, jerk_limited = windows
     joints, origin = report.joints, int(stamps[0])
     vlim = vmax * (1 + RELATIVE_TOLERANCE)
     alim = amax * (1 + RELATIVE_TOLERANCE)
+    jlim = None if jmax is None else jmax * (1 + JERK_RELATIVE_TOLERANCE)
+    checked = jerk_limited if jmax is not None else ()
     continuity, recorded, speeds, accelerations, curvatures = (_Limit(name) for name in (
         "position continuity", "velocity (recorded)", "velocity (position differences)",
         "acceleration (velocity differences)", "acceleration (position differences)"))
+    jerks = {source: (_Limit(""), _Limit(f"jerk ({source} differences)"))  # (peak, check)
+             for source in ("velocity", "position")}
     if qd is not None:
         for a in range(0, len(qd), MOTION_SEGMENT):
             v = np.abs(qd[a:a + MOTION_SEGMENT])
@@ -549,49 +645,25 @@ def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
 
     every = np.flatnonzero(increasing)  # pairs (i, i+1) with time between
     contiguous = len(every) == len(increasing)  # every pair: slices rather than gathers
-    own = slice(MOTION_SEGMENT)         # a segment's own pairs, without the next one
     for a in range(0, len(every), MOTION_SEGMENT):
-        if contiguous:  # a segment's pairs, and the next one for second differences
-            rows = slice(a, min(a + MOTION_SEGMENT + 1, len(every)))
-            after = slice(rows.start + 1, rows.stop + 1)
-        else:
-            rows = every[a:a + MOTION_SEGMENT + 1]
-            after = rows + 1
-        start, end = stamps[rows], stamps[after]
-        dt = (end - start)[:, None] * 1e-9
-        difference = q[after] - q[rows]
-        step, pair_dt, pair_start = np.abs(difference[own]), dt[own], start[own]
+        first, second, third = _levels(stamps, every, a, contiguous)
+        own = slice(first.owned)
+        difference = q[first.hi] - q[first.lo]
+        step, pair_dt, pair_start = np.abs(difference[own]), first.span[own], first.begin[own]
         continuity.add(
             step - (vmax * pair_dt + POSITION_TOLERANCE), pair_start,
             lambda i, j: f"step {step[i, j]:.6g} rad > max_velocity * dt + "
                          f"{POSITION_TOLERANCE:g} = "
                          f"{vmax[j] * pair_dt[i, 0] + POSITION_TOLERANCE:.6g} rad")
-        speed = step / pair_dt
-        speeds.add(speed - (vlim + 2 * ROUNDING / pair_dt), pair_start,
-                   lambda i, j: f"{speed[i, j]:.6g} rad/s > {vmax[j]:.6g}", speed)
+        slope = difference / first.span
+        _estimate(speeds, first, slope, vlim, "rad/s", vmax, ())
+        curvature = second.of(slope)
+        _estimate(curvatures, second, curvature, alim, "rad/s^2", amax, linear)
+        _jerk(jerks["position"], third, third.of(curvature), jlim, jmax, linear, checked)
         if qd is not None:
-            keep = _outside(pair_start, end[own], linear)
-            acceleration = np.abs(qd[after][own] - qd[rows][own]) / pair_dt
-            kept = _kept(acceleration, keep)
-            accelerations.add(
-                _kept(acceleration - (alim + 2 * ROUNDING / pair_dt), keep),
-                _kept(pair_start, keep),
-                lambda i, j: f"{kept[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", kept)
-
-        # second divided differences over consecutive pairs (i-1, i), (i, i+1)
-        if contiguous:
-            first, second = slice(0, len(start) - 1), slice(1, len(start))
-        else:
-            first = np.flatnonzero(np.diff(rows) == 1)
-            second = first + 1
-        slope = difference / dt
-        dt0, dt1 = dt[first], dt[second]
-        curvature = np.abs(2 * (slope[second] - slope[first]) / (dt0 + dt1))
-        keep = _outside(start[first], end[second], linear)
-        bent = _kept(curvature, keep)
-        curvatures.add(_kept(curvature - (alim + 4 * ROUNDING / (dt0 * dt1)), keep),
-                       _kept(start[second], keep),
-                       lambda i, j: f"{bent[i, j]:.6g} rad/s^2 > {amax[j]:.6g}", bent)
+            rate = first.of(qd)
+            _estimate(accelerations, first, rate, alim, "rad/s^2", amax, linear)
+            _jerk(jerks["velocity"], second, second.of(rate), jlim, jmax, linear, checked)
 
     nan = np.full(len(joints), np.nan)
     peaks = {}
@@ -604,17 +676,72 @@ def _check_motion(stamps, q, qd, vmax, amax, increasing, linear, report):
     if qd is None:
         report.notes.append("the setpoints carry no velocities: the recorded-velocity checks "
                             "are skipped")
-        peaks["velocity"] = peaks["velocity_acceleration"] = nan
+        for name in ("velocity", "velocity_acceleration", "velocity_jerk",
+                     "velocity_jerk_checked"):
+            peaks[name] = nan
     else:
         report.checks.append(accelerations.check(joints, origin))
         peaks["velocity_acceleration"] = accelerations.peak
     report.checks.append(curvatures.check(joints, origin))
     peaks["position_acceleration"] = curvatures.peak
+    for source, (peak, check) in jerks.items():
+        if source == "velocity" and qd is None:
+            continue
+        peaks[f"{source}_jerk"], peaks[f"{source}_jerk_checked"] = peak.peak, check.peak
+        if jmax is not None:
+            report.checks.append(check.check(joints, origin, _jerk_checked(check, joints,
+                                                                            len(checked))))
+    _motion_notes(report, linear, jerk_limited, jmax)
+    report.peaks = {k: np.asarray(nan if v is None else v, dtype=float).tolist()
+                    for k, v in peaks.items()}
+
+
+def _estimate(limit, level, values, allowed, unit, shown, linear):
+    """Add the owned |values| of one order (outside the `linear` windows) to `limit`, each
+    against `allowed` plus its rounding; `shown`: the limits the text names."""
+    own = slice(level.owned)
+    keep = _outside(level.begin[own], level.end[own], linear)
+    kept = _kept(np.abs(values[own]), keep)
+    limit.add(kept - (allowed + _kept(level.rounding[own], keep)), _kept(level.at[own], keep),
+              lambda i, j: f"{kept[i, j]:.6g} {unit} > {shown[j]:.6g}", kept)
+
+
+def _jerk(limits, level, values, allowed, shown, linear, checked):
+    """The owned |jerk| estimates of one order: outside the linear windows into the peak
+    (limits[0]); inside the `checked` (jerk_limited) windows against `allowed` (limits[1])."""
+    peak, check = limits
+    own = slice(level.owned)
+    magnitude = np.abs(values[own])
+    peak.add(None, None, None, _kept(magnitude, _outside(level.begin[own], level.end[own],
+                                                         linear)))
+    if not checked:
+        return
+    inside = _inside(level.begin[own], level.end[own], checked)
+    kept = magnitude[inside]
+    check.add(kept - (allowed + level.rounding[own][inside]), level.at[own][inside],
+              lambda i, j: f"{kept[i, j]:.6g} rad/s^3 > {shown[j]:.6g}", kept)
+
+
+def _jerk_checked(check, joints, goals):
+    """A passing jerk check's detail: where it was checked, and the peak there."""
+    if check.peak is None:
+        return f"no setpoints inside a {JERK_LIMITED} goal ({goals} such goals)"
+    j = int(np.argmax(check.peak))
+    return (f"inside {goals} {JERK_LIMITED} goal(s): peak {check.peak[j]:.6g} rad/s^3 "
+            f"({joints[j]})")
+
+
+def _motion_notes(report, linear, jerk_limited, jmax):
+    """What the motion checks left out, and why."""
     if linear:
         report.notes.append(f"acceleration not checked inside {len(linear)} linear goal(s): "
                             f"their velocity jumps at the knots by design")
-    report.peaks = {k: np.asarray(nan if v is None else v, dtype=float).tolist()
-                    for k, v in peaks.items()}
+    if jmax is None:
+        report.notes.append("no max_jerk recorded (give --max-jerk): peak jerk reported, "
+                            "not checked")
+    elif not jerk_limited:
+        report.notes.append(f"no {JERK_LIMITED} goal: peak jerk reported, not checked (the "
+                            f"other interpolators do not bound jerk)")
 
 
 class _Limit:
@@ -627,11 +754,12 @@ class _Limit:
 
     def add(self, excess, stamps, what, values=None):
         """`excess` (n, J): value minus allowed, > 0 a violation, for rows stamped `stamps`
-        (ns); what(i, j): the text of the violation at row i; `values` (n, J): the peak's."""
+        (ns), or None (a peak only); what(i, j): the text of the violation at row i;
+        `values` (n, J): the peak's."""
         if values is not None and len(values):
             peak = values.max(axis=0)
             self.peak = peak if self.peak is None else np.maximum(self.peak, peak)
-        if not excess.size:
+        if excess is None or not excess.size:
             return
         top = excess.max()
         self.top = top if self.top is None else np.maximum(self.top, top)
@@ -641,9 +769,10 @@ class _Limit:
                 i, j = np.unravel_index(np.argmax(excess), excess.shape)
                 self.worst = (top, j, stamps[i], what(i, j))
 
-    def check(self, joints, origin_ns):
+    def check(self, joints, origin_ns, passed=""):
+        """The Check: `passed` is its detail when it passes."""
         if self.top is None or not self.top > 0:
-            return Check(self.name, True, "")
+            return Check(self.name, True, passed)
         _, j, stamp, text = self.worst
         return Check(self.name, False, f"{self.over} samples over; worst {joints[j]} at t = "
                                        f"{(stamp - origin_ns) * 1e-9:.4f} s, {text}")
@@ -660,18 +789,38 @@ def _outside(begin_ns, end_ns, windows):
     return ~hit
 
 
+def _inside(begin_ns, end_ns, windows):
+    """(K,) True where [begin, end] lies inside one of the (start, end) ns windows, those that
+    touch or overlap merged (a stencil across two consecutive goals' switch is inside)."""
+    hit = np.zeros(len(begin_ns), dtype=bool)
+    for start, end in _merged(windows):
+        hit |= (begin_ns >= start) & (end_ns <= end)
+    return hit
+
+
+def _merged(windows, margin=0):
+    """The (begin, end) windows widened by `margin` each side, sorted, those that touch or
+    overlap joined; empty ones (end before begin) left out."""
+    merged = []
+    for begin, end in sorted((int(b) - margin, int(e) + margin) for b, e in windows if e >= b):
+        if merged and begin <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], end)
+        else:
+            merged.append([begin, end])
+    return merged
+
+
 def _kept(values, keep):
     """The rows of `values` that `keep` (from _outside) keeps."""
     return values if keep is None else values[keep]
 
 
-def _status_values(msg):
-    return {kv.key: kv.value for kv in msg.values}
-
-
 def _check_goals(recording, stamps, q, joints, tolerance, report):
-    """Fill in the goal table; returns the (start, end) ns windows of linear goals and the
-    goals check."""
+    """Fill in the goal table; returns the (start, end) ns windows of the linear goals (start
+    to end) and of the jerk_limited ones (start to the next goal's start, or the last
+    setpoint: the hold after the goal, or the brake after its cancel or abort, belongs to it),
+    and the goals check. A goal runs until the earliest start of the goals accepted after it
+    (those that start before it drop it: then it has no window)."""
     origin, last = int(stamps[0]), int(stamps[-1])
     plans, statuses = [], []
     for i, recorded in enumerate(recording.messages):
@@ -681,7 +830,7 @@ def _check_goals(recording, stamps, q, joints, tolerance, report):
             statuses.append((i, recorded))
     accepted, finals = [], {}
     for i, recorded in statuses:
-        values = _status_values(recorded.message)
+        values = key_values(recorded.message)
         event, goal_id = values.get("event"), values.get("goal_id", "")
         if event == "accepted":
             accepted.append((i, values))
@@ -690,15 +839,15 @@ def _check_goals(recording, stamps, q, joints, tolerance, report):
         elif event == "rejected":
             report.rejected.append(f"{goal_id or '?'} ({values.get('reason', '')})")
 
-    windows, violations, counts = [], [], {}
+    windows, violations, counts = {"linear": [], JERK_LIMITED: []}, [], {}
     for n, (index, values) in enumerate(accepted):
         goal_id = values.get("goal_id", "")
         start_ns = _seconds_ns(values.get("start"))
         duration_ns = _seconds_ns(values.get("duration"))
         plan = next((m.message for i, m in plans if i > index and start_ns is not None
-                     and abs(_stamp_ns(m.message.header.stamp) - start_ns) < 1_000_000), None)
+                     and abs(stamp_ns(m.message.header.stamp) - start_ns) < 1_000_000), None)
         if plan is not None:
-            start_ns = _stamp_ns(plan.header.stamp)
+            start_ns = stamp_ns(plan.header.stamp)
         outcome = finals.get(goal_id, "")
         goal = Goal(goal_id, values.get("client_tag", ""), values.get("interpolator", ""),
                     float("nan"), float("nan"), outcome, float("nan"), "", True)
@@ -707,24 +856,26 @@ def _check_goals(recording, stamps, q, joints, tolerance, report):
         else:
             end_ns = start_ns + duration_ns
             goal.start, goal.duration = (start_ns - origin) * 1e-9, duration_ns * 1e-9
-            if goal.interpolator == "linear":
+            if goal.interpolator in windows:
                 following = [_seconds_ns(v.get("start")) for _, v in accepted[n + 1:]]
-                windows.append((start_ns, min([end_ns] + [s for s in following if s])))
+                runs_to = end_ns if goal.interpolator == "linear" else last
+                windows[goal.interpolator].append(
+                    (start_ns, min([runs_to] + [s for s in following if s])))
             _judge(goal, plan, end_ns, duration_ns, stamps, q, joints, tolerance, last)
         counts[goal.verdict.split(":")[0]] = counts.get(goal.verdict.split(":")[0], 0) + 1
         if not goal.passed:
             violations.append(f"goal {goal_id}: {goal.verdict}")
         report.goals.append(goal)
     summary = ", ".join(f"{v} {k}" for k, v in counts.items())
-    return windows, Check(
-        "goals reached, preempted or canceled", not violations,
+    return windows["linear"], windows[JERK_LIMITED], Check(
+        "goals reached, preempted, canceled or aborted", not violations,
         "; ".join(violations) if violations else
         f"{len(accepted)} accepted" + (f": {summary}" if summary else ""))
 
 
 def _judge(goal, plan, end_ns, duration_ns, stamps, q, joints, tolerance, last):
     """Set the verdict of one accepted goal."""
-    if goal.outcome in ("preempted", "canceled"):
+    if goal.outcome in ENDED_EARLY:
         goal.verdict = goal.outcome
         return
     if goal.outcome != "succeeded":
@@ -766,8 +917,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(
         prog="trajectory_server check",
         description="Verify a recorded run from the file alone: setpoint stamps, rate, position "
-                    "continuity, velocity and acceleration limits, goals. Exit 0 PASS, 1 FAIL, "
-                    "2 if the file cannot be read.")
+                    "continuity, velocity, acceleration and (in jerk_limited goals) jerk limits, "
+                    "goals. Exit 0 PASS, 1 FAIL, 2 if the file cannot be read.")
     parser.add_argument("recording", help="the .mcap file")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--max-velocity", type=_values, metavar="V[,V...]",
@@ -776,6 +927,9 @@ def main(argv=None):
     parser.add_argument("--max-acceleration", type=_values, metavar="A[,A...]",
                         help="rad/s^2, one value or one per joint, instead of the recorded "
                              "max_acceleration * acceleration_scaling")
+    parser.add_argument("--max-jerk", type=_values, metavar="J[,J...]",
+                        help="rad/s^3, one value or one per joint, instead of the recorded "
+                             "max_jerk (checked inside jerk_limited goals)")
     parser.add_argument("--position-tolerance", type=float, metavar="RAD",
                         help="rad, how close a succeeded goal must end to its final positions "
                              "(default: the recorded goal_position_tolerance)")
@@ -785,7 +939,7 @@ def main(argv=None):
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     overrides = {name: value for name, value in (
         ("max_velocity", args.max_velocity), ("max_acceleration", args.max_acceleration),
-        ("goal_position_tolerance", args.position_tolerance),
+        ("max_jerk", args.max_jerk), ("goal_position_tolerance", args.position_tolerance),
         ("max_missed_ticks", args.max_missed_ticks)) if value is not None}
     try:
         report = check(args.recording, overrides)

@@ -133,7 +133,7 @@ def _plot(parser, args):
                           for p in goal.points])
         plot_comparison(positions, times if np.any(times) else None, args.output,
                         robot.max_velocity[index], robot.max_acceleration[index],
-                        list(goal.joint_names))
+                        list(goal.joint_names), max_jerk=robot.max_jerk[index])
     elif args.recording:
         from .recording import RecordingError, read_recording
         try:

@@ -10,23 +10,29 @@ from .messages import key_values, stamp_ns  # noqa: E402
 
 
 def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=None,
-                  max_velocity=None, max_acceleration=None, extra_rows=()):
-    """Stacked plots against time t (K,) seconds: q, qd, qdd (K, J), one line per joint.
+                  max_velocity=None, max_acceleration=None, jerk=None, max_jerk=None,
+                  extra_rows=()):
+    """Stacked plots against time t (K,) seconds: q, qd, qdd (K, J), one line per joint, and
+    the jerk (K, J) if given.
 
-    knot_times (N,): vertical markers; max_velocity / max_acceleration (J,): dashed limit lines;
-    extra_rows: more (values (K, n), y label, line labels, limits (n,) or None) rows below, such
-    as a Cartesian goal's tip path and speed (their limits drawn on the positive side only).
-    Writes a PNG to `path`.
+    knot_times (N,): vertical markers; max_velocity / max_acceleration / max_jerk (J,): dashed
+    limit lines at +- the limit; extra_rows: more (values (K, n), y label, line labels, limits
+    (n,) or None) rows below, such as a Cartesian goal's tip path and speed (their limits drawn
+    on the positive side only). Writes a PNG to `path`.
     """
     rows = [(q, f"Position [{unit}]", labels, None),
             (qd, f"Velocity [{unit}/s]", labels, max_velocity),
-            (qdd, f"Acceleration [{unit}/s²]", labels, max_acceleration), *extra_rows]
+            (qdd, f"Acceleration [{unit}/s²]", labels, max_acceleration)]
+    if jerk is not None:
+        rows.append((jerk, f"Jerk [{unit}/s³]", labels, max_jerk))
+    joint_rows = len(rows)  # limits +- (a speed's or a tip path's: positive only)
+    rows += extra_rows
     fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(8, 2.3 * len(rows) + 0.2))
     for row, (ax, (values, ylabel, names, limit)) in enumerate(zip(axes, rows)):
         for k, label in enumerate(names):
             line, = ax.plot(t, values[:, k], label=label)
             if limit is not None and np.isfinite(limit[k]):
-                for sign in (1, -1) if row < 3 else (1,):  # joint limits are +-, a speed's not
+                for sign in (1, -1) if row < joint_rows else (1,):
                     ax.axhline(sign * limit[k], color=line.get_color(), ls="--", lw=0.8)
         for knot in () if knot_times is None else knot_times:
             ax.axvline(knot, color="0.6", lw=0.6, ls=":")
@@ -42,9 +48,22 @@ def plot_profiles(path, t, q, qd, qdd, title, labels, unit="rad", knot_times=Non
     plt.close(fig)
 
 
+def second_differences(values, t):
+    """(K, J): 2 (values[i+1] - values[i]) / (t[i+1] - t[i]) - (same for i-1, i)) / (t[i+1] -
+    t[i-1]), the second divided difference that `check` takes (of the velocities: the jerk, a
+    weighted mean of it over [t[i-1], t[i+1]]); NaN at the ends and where stamps repeat."""
+    out = np.full(values.shape, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.diff(values, axis=0) / np.diff(t)[:, None]
+        out[1:-1] = 2 * np.diff(slope, axis=0) / (t[2:] - t[:-2])[:, None]
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
 def plot_recording(recording, path):
-    """A recording's setpoints: each joint's position, velocity (recorded) and acceleration
-    (finite differences of the velocity) against time, goal starts and the recorded limits."""
+    """A recording's setpoints: each joint's position, velocity (recorded), acceleration (finite
+    differences of the velocity) and jerk (its second differences) against time, goal starts
+    and the recorded limits (max_jerk bounds jerk_limited goals only)."""
     setpoints = recording.on("/joint_setpoints")
     if not setpoints:
         raise ValueError(f"{recording.path}: no setpoints recorded")
@@ -61,14 +80,16 @@ def plot_recording(recording, path):
             starts.append(float(values["start"]) - stamps[0] * 1e-9)
     parameters = recording.parameters
 
-    def limit(name):
+    def limit(name, scaling=None):
         value = parameters.get(name)
-        scale = parameters.get(name.replace("max_", "") + "_scaling", 1.0) or 1.0
+        scale = (parameters.get(scaling) or 1.0) if scaling else 1.0
         return None if not value else np.array(value, dtype=float) * scale
 
     plot_profiles(path, t, q, qd, qdd, f"{recording.path.name}: setpoints",
                   list(messages[0].name), knot_times=starts,
-                  max_velocity=limit("max_velocity"), max_acceleration=limit("max_acceleration"),
+                  max_velocity=limit("max_velocity", "velocity_scaling"),
+                  max_acceleration=limit("max_acceleration", "acceleration_scaling"),
+                  jerk=second_differences(qd, t), max_jerk=limit("max_jerk"),
                   extra_rows=_tip_rows(recording, messages, t, q)
                   + _tracking_rows(recording, messages, stamps, q))
 
@@ -113,32 +134,44 @@ def _tip_rows(recording, messages, t, q):
 
 
 def plot_comparison(positions, times, path, max_velocity, max_acceleration, labels,
-                    blend_acceleration=None):
+                    blend_acceleration=None, max_jerk=None):
     """The same goal planned with every interpolator, side by side: a column each, position,
-    velocity and acceleration in rows. positions (N, J) rad from the start, times (N,) s or None
-    (from the limits)."""
+    velocity, acceleration and jerk (differences of the acceleration samples: a step shows as
+    a spike as high as the sampling makes it) in rows. positions (N, J) rad from the start,
+    times (N,) s or None (from the limits); limits (J,): rad/s, rad/s^2, rad/s^3 (max_jerk
+    for jerk_limited, and the jerk row's limit lines, which only jerk_limited keeps)."""
     from .interpolation import METHODS, TrajectoryError, plan
 
-    fig, axes = plt.subplots(3, len(METHODS), sharex="col", sharey="row",
-                             figsize=(3.2 * len(METHODS), 7), squeeze=False)
+    names = ("Position [rad]", "Velocity [rad/s]", "Acceleration [rad/s²]", "Jerk [rad/s³]")
+    fig, axes = plt.subplots(len(names), len(METHODS), sharex="col", sharey="row",
+                             figsize=(3.2 * len(METHODS), 9), squeeze=False)
     for column, method in enumerate(METHODS):
         top = axes[0, column]
         try:
             traj = plan(positions, times, method=method, max_velocity=max_velocity,
                         max_acceleration=max_acceleration,
-                        blend_acceleration=blend_acceleration if method == "lspb" else None)
+                        blend_acceleration=blend_acceleration if method == "lspb" else None,
+                        max_jerk=max_jerk if method == "jerk_limited" else None)
         except TrajectoryError as error:
             top.set_title(f"{method}: not possible")
             top.text(0.02, 0.5, str(error), wrap=True, fontsize="x-small",
                      transform=top.transAxes)
             continue
         t = np.linspace(0, traj.duration, 801)
-        for row, values in enumerate(traj.sample(t)):
+        q, qd, qdd = traj.sample(t)
+        for row, values in enumerate((q, qd, qdd, np.gradient(qdd, t, axis=0))):
             for k, label in enumerate(labels):
                 axes[row, column].plot(t, values[:, k], label=label)
             axes[row, column].grid(True)
         top.set_title(f"{method} ({traj.duration:.3g} s)")
-    for row, name in enumerate(("Position [rad]", "Velocity [rad/s]", "Acceleration [rad/s²]")):
+    if max_jerk is not None:
+        bound = 1.5 * float(np.max(max_jerk))  # the spikes of acceleration steps go beyond
+        axes[-1, 0].set_ylim(-bound, bound)
+        for ax in axes[-1]:
+            for limit in np.unique(max_jerk):
+                for sign in (1, -1):
+                    ax.axhline(sign * limit, color="0.3", ls="--", lw=0.8)
+    for row, name in enumerate(names):
         axes[row, 0].set_ylabel(name)
     for ax in axes[-1]:
         ax.set_xlabel("Time [s]")
