@@ -151,16 +151,8 @@ class ControllerInterfaces:
     # --- monitoring: feedback, tolerances ----------------------------------------------------
 
     def _monitor(self):
-        """At action_monitor_rate: feedback for each executing goal, and its tolerances."""
-        now_ns = self._node.now_ns()
-        desired = self._node.state_at(now_ns)
-        if desired is None:
-            return
-        actual = self._node.actual_state(desired)
-        for action in list(self._goals):
-            if action.info is None or action.info.final:
-                continue
-            self.check(action, desired, actual, now_ns)
+        """At action_monitor_rate: each executing goal's tolerances, and its feedback."""
+        for action, now_ns, desired, actual in self._running():
             feedback = self._control.FollowJointTrajectory.Feedback()
             feedback.header.stamp = time_message(now_ns)
             feedback.joint_names = list(self._node.joint_names)
@@ -171,14 +163,23 @@ class ControllerInterfaces:
 
     def on_measured(self):
         """A new measured state: check the tolerances of the goals that run."""
+        self._running()
+
+    def _running(self):
+        """Check the tolerances of each executing goal; [(action, now_ns, desired, actual)]
+        for those that run: desired is the setpoint now, actual the measured state (or the
+        setpoint, without robot feedback)."""
         now_ns = self._node.now_ns()
         desired = self._node.state_at(now_ns)
         if desired is None:
-            return
+            return []
         actual = self._node.actual_state(desired)
+        running = []
         for action in list(self._goals):
             if action.info is not None and not action.info.final:
                 self.check(action, desired, actual, now_ns)
+                running.append((action, now_ns, desired, actual))
+        return running
 
     def check(self, action, desired, actual, now_ns):
         """Path tolerance while the goal runs; goal tolerance once its plan has ended, for up
