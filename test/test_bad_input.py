@@ -1,5 +1,7 @@
 """Every kind of bad input raises TrajectoryError (a ValueError) that names what failed."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -123,3 +125,27 @@ def test_inputs_a_method_does_not_use_are_not_silently_dropped(method, kwargs, f
                                            (dict(on_limit="clamp"), "on_limit")])
 def test_unknown_options(kwargs, field):
     assert rejected(**kwargs).field == field
+
+
+@pytest.mark.parametrize("step", [1e-300, 5e-324, 1e-13])
+def test_segments_shorter_than_a_picosecond(step):
+    """1 / h^2 of such a segment leaves floating point: refused, naming the knot."""
+    e = rejected(times=[0.0, 1.0, 1.0 + step] if step > 1e-16 else [0.0, step, 2.0])
+    assert e.field == "times" and e.index in (1, 2) and "less than 1e-12 s" in str(e)
+
+
+def test_lspb_blends_that_no_acceleration_fits_name_an_infinite_minimum():
+    """1e300 rad in 1 s at a given blend acceleration: the end blend needs 4e300 rad/s^2, and
+    the blend formula (a^2 T^2 - 4 a d) overflows there, so no acceleration it can compute
+    fits; the search for the smallest stops at inf instead of doubling forever."""
+    e = rejected(positions=[0.0, 1e300], times=[0.0, 1.0], method="lspb",
+                 blend_acceleration=1.0, max_acceleration=10.0)
+    assert e.reason == "infeasible_blend" and e.limit == math.inf
+
+
+def test_lspb_from_rest_beyond_the_largest_stretch_is_a_limit_not_the_start_state():
+    """1 rad in 1 us needs a stretch of ~1e6, beyond the planner's 1000x: from rest that is the
+    velocity limit (`start_state` is for a moving start, which braking helps)."""
+    e = rejected(positions=[0.0, 1.0], times=[0.0, 1e-6], method="lspb", max_velocity=1.0,
+                 max_acceleration=10.0)
+    assert e.reason in ("velocity_limit", "infeasible_blend") and e.field == "times"

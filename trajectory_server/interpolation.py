@@ -49,6 +49,8 @@ DEFAULT_BLEND_FACTOR = 1.5
 """LSPB with neither blend_acceleration nor max_acceleration: each joint blends at this multiple
 of the smallest acceleration with which its blends fit the given times."""
 _LIMIT_TOLERANCE = 1e-12
+_MIN_STEP = 1e-12
+"""s: the shortest segment of given times; 1 / h^2 of shorter ones can leave floating point."""
 _MAX_STRETCH_ITERATIONS = 100
 _MAX_TIME_SCALE = 1e3
 _REST_TO_REST_PEAKS = {  # method: (peak velocity, peak acceleration) of a unit move in unit time
@@ -203,13 +205,23 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
             candidate = candidate.stretched(scale[0] if synchronize else scale)
             break
         misfit = np.where(ok, misfit, scale)
+        if misfit.max() >= _MAX_TIME_SCALE and not pinned:  # LSPB from rest: times far too short
+            blends_misfit = candidate.blend_stretch is not None and bool(
+                (candidate.blend_stretch > 1 + _LIMIT_TOLERANCE).any())
+            raise TrajectoryError(
+                f"times: no stretch of time up to {_MAX_TIME_SCALE:g}x fits the "
+                + ("blends" if blends_misfit else "velocity limits"),
+                reason="infeasible_blend" if blends_misfit else "velocity_limit", field="times",
+                value=float(ratio.max()))
         if misfit.max() >= _MAX_TIME_SCALE:
             raise TrajectoryError(
                 f"start_velocity: no stretch of time up to {_MAX_TIME_SCALE:g}x keeps the limits "
                 f"from the start state (velocity {np.round(v_start, 6).tolist()} rad/s, "
                 f"acceleration {np.round(a_start, 6).tolist()} rad/s^2); brake first",
                 reason="start_state", field="start_velocity", value=float(ratio.max()))
-        step = np.maximum(ratio, 1.25) if not synchronize else max(ratio.max(), 1.25)
+        # fmax: a ratio that is NaN (a limit of 1e-300 against a moving start: inf / inf) steps
+        # on geometrically too, up to _MAX_TIME_SCALE
+        step = np.fmax(ratio, 1.25) if not synchronize else np.fmax(ratio.max(), 1.25)
         scale = np.where(ok, scale, np.minimum(scale * step, _MAX_TIME_SCALE))
     else:  # pragma: no cover - the stretch grows geometrically up to _MAX_TIME_SCALE
         raise TrajectoryError("could not fit the limits by stretching time", reason="internal")
@@ -261,7 +273,7 @@ def _time_steps(times, n):
         raise TrajectoryError(f"times: expected {n} values (one per knot), got shape {t.shape}",
                               field="times")
     steps = t[1:] - t[:-1]
-    if t[0] == 0.0 and steps.min() > 0 and math.isfinite(t[-1]):  # rising from 0 to a finite end
+    if t[0] == 0.0 and steps.min() >= _MIN_STEP and math.isfinite(t[-1]):  # rising to a finite end
         return steps
     _check_finite(t, "times")
     if t[0] != 0.0:
@@ -272,6 +284,10 @@ def _time_steps(times, n):
         raise TrajectoryError(f"times: knot {i}: {t[i]} s is not after knot {i - 1} ({t[i - 1]} s);"
                               f" times must increase strictly", field="times", index=i,
                               value=float(t[i]))
+    if not (steps >= _MIN_STEP).all():
+        i = int(np.argmax(steps < _MIN_STEP)) + 1
+        raise TrajectoryError(f"times: knot {i}: {steps[i - 1]:.3g} s after knot {i - 1}, less "
+                              f"than {_MIN_STEP:g} s", field="times", index=i, value=float(t[i]))
     return steps
 
 
@@ -562,8 +578,12 @@ def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     if blend_stretch is not None and (blend_stretch > 1 + _LIMIT_TOLERANCE).any():
         if not stretch_blends:
             candidate.raise_if_infeasible()
-        return _alike(np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0),
-                      synchronize)
+        ratio = np.where(np.isfinite(blend_stretch), blend_stretch, 2.0).max(axis=0)
+        if not synchronize:  # a joint whose blends fit is judged by its velocity as well
+            fit = ratio <= 1 + _LIMIT_TOLERANCE
+            with np.errstate(invalid="ignore"):  # the others' slopes may be NaN
+                ratio[fit] = np.maximum(ratio, candidate.limit_ratio(v_max, a_max, False))[fit]
+        return _alike(ratio, synchronize)
     if v_max.min() == np.inf and a_max.min() == np.inf:  # unlimited
         return np.zeros(len(v_max))
     return candidate.limit_ratio(v_max, a_max, synchronize)
@@ -643,8 +663,17 @@ def _raise_best(best, bounds, inverse_limits, i):
             break
         exact = quantity.upper is quantity.lower
         peak = quantity.upper.flat[i] if exact else quantity.solve(i)
-        best = max(best, (peak * inverse) ** power)
+        best = max(best, _power(peak * inverse, power))
     return best
+
+
+def _power(x, power):
+    """x ** power, inf where it overflows (a Python float raises OverflowError instead: a peak
+    of 1e200 times the limit is a ratio beyond any stretch of time)."""
+    try:
+        return x ** power
+    except OverflowError:
+        return math.inf
 
 
 def _first_largest(excess, segment, peak):

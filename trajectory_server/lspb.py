@@ -118,14 +118,16 @@ def problems(b, durations, must_contain=None):
 
 
 def minimum_acceleration(positions, durations, joint, must_contain=None):
-    """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits."""
+    """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits;
+    inf where none that the blend formulas can compute does (a^2 overflows for a move of 1e300
+    rad): the doubling stops there."""
     q, td = positions[:, [joint]], durations[:, [joint]]
 
     def fits(a):
         return not problems(blends(q, td, a), td, must_contain).any()
 
     hi = 1.0
-    while not fits(hi):
+    while hi < np.inf and not fits(hi):
         hi *= 2.0
     lo = 0.0
     while hi - lo > 1e-9 * hi:
