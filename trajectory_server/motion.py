@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .bounds import check_bounds, check_times
 from .errors import GoalRejected, TrajectoryError
 from .interpolation import plan, stop
 
@@ -55,7 +56,8 @@ class Motion:
 
 @dataclass(frozen=True)
 class Settings:
-    """How goals are planned (the node's planning parameters)."""
+    """How goals are planned (the node's planning parameters). max_duration bounds every plan,
+    and so the work of planning and checking it (seconds, finite)."""
     interpolator: str = "quintic"
     blend_acceleration: np.ndarray = None  # (J,) rad/s^2, None: max_acceleration
     pass_through: bool = False
@@ -63,6 +65,11 @@ class Settings:
     synchronize: bool = True
     goal_position_tolerance: float = 1e-3  # rad
     max_points: int = 10_000
+    max_duration: float = 600.0            # s, the longest motion a goal may make
+    allow_nonzero_velocity_at_trajectory_end: bool = False  # then brake to rest after the end
+
+    def __post_init__(self):
+        check_bounds(self)
 
 
 @dataclass(frozen=True)
@@ -81,7 +88,12 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
     The state of `motion` at `start` is the first knot: the named joints plan from its position,
     velocity and (quintic) acceleration; joints left out hold, or brake to rest if they move.
     If no plan can start from that state within the limits, the named joints brake first and the
-    goal is planned from where they stop. Raises GoalRejected.
+    goal is planned from where they stop. The work is bounded by settings.max_duration: a goal
+    that cannot be done within it is `too_long` before it is planned (`check_times`,
+    `_check_knot_limits`, `_check_travel`), and a plan that lasts longer, brakes included,
+    before it is sampled. A goal ends at rest (`_check_end_at_rest`), or with
+    allow_nonzero_velocity_at_trajectory_end brakes to rest after its last point
+    (`_end_brakes`). Raises GoalRejected.
     """
     index, knots, times, velocities, accelerations = _goal_arrays(goal, all_joint_names,
                                                                   settings)
@@ -93,7 +105,14 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
         raise GoalRejected("position_limit", f"points[{i}].positions[{k}] (joint {joint}): "
                                              f"{value:.6g} rad is outside the limit "
                                              f"{limit:.6g} rad")
+    if times is not None:
+        check_times(times, settings.max_duration)
+        used = 1 if times[0] == 0.0 else 0  # a first point at time 0 only says where to start
+        _check_end_at_rest(velocities, accelerations, index, all_joint_names, settings)
+        _check_knot_limits(velocities, accelerations, used, times[-1], index, all_joint_names,
+                           limits, settings)
     q0, v0, a0 = motion.sample(start)
+    _check_travel(knots, q0[index], v0[index], index, all_joint_names, limits, settings)
     if times is not None:
         if times[0] == 0.0:
             gap = np.abs(knots[0] - q0[index])
@@ -116,6 +135,9 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
         accelerations = np.vstack([start_rows, accelerations])
     method = settings.interpolator
 
+    # Limits as small as 1e-300 overflow to inf or NaN in the planner; such a plan is too long
+    # (_check_duration), so numpy need not warn on the way.
+    @np.errstate(all="ignore")
     def planned(start_positions, start_velocity=None, start_acceleration=None):
         return plan(np.vstack([start_positions, knots[1:]]), times, method=method,
                     velocities=velocities, accelerations=accelerations,
@@ -149,7 +171,10 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
     except TrajectoryError as error:
         raise GoalRejected(error.reason, _goal_detail(error, index, all_joint_names)) from None
     parts.append(Part(goal_start, index, trajectory))
+    if velocities is not None and velocities[-1].any():  # allowed: brake after the end
+        parts += _end_brakes(trajectory, goal_start, index, limits)
     result = Motion(q0, tuple(parts))
+    _check_duration(result, start, trajectory.time_scale, settings.max_duration)
     _check_position_limits(result, start, limits, all_joint_names, sample_period)
     return result
 
@@ -181,6 +206,9 @@ def _goal_arrays(goal, names, settings):
     if n > settings.max_points:
         raise GoalRejected("too_many_points", f"points: {n} points, more than max_points "
                                               f"{settings.max_points}")
+    if len(goal.times) != n:
+        raise GoalRejected("invalid_input", f"time_from_start: {len(goal.times)} values for {n} "
+                                            f"points")
     j = len(index)
     knots = np.empty((n, j))
     for i, positions in enumerate(goal.positions):
@@ -192,6 +220,9 @@ def _goal_arrays(goal, names, settings):
     for field_name, rows in (("velocities", goal.velocities), ("accelerations",
                                                                goal.accelerations)):
         rows = rows or [[]] * n
+        if len(rows) != n:
+            raise GoalRejected(f"{field_name}_length", f"{field_name}: {len(rows)} rows for {n} "
+                                                       f"points")
         present = [len(r) > 0 for r in rows]
         for i, row in enumerate(rows):
             if present[i] and len(row) != j:
@@ -231,6 +262,118 @@ def _goal_arrays(goal, names, settings):
     return index, knots, times, optional["velocities"], optional["accelerations"]
 
 
+def _check_travel(knots, position, velocity, index, names, limits, settings):
+    """A knot farther from its joint's position (rad) than 2 max_duration times max_velocity
+    (or the joint's speed now, if faster), beyond the distance it takes to stop, cannot be
+    reached within max_duration: too long. Every method passes through each knot (LSPB within
+    a quarter of that distance), so the factor 2 leaves room; the check keeps the planner's
+    numbers finite for continuous joints, whose positions have no limits."""
+    speed = np.maximum(limits.velocity[index], np.abs(velocity))
+    with np.errstate(over="ignore", invalid="ignore"):  # 1e308 - -1e308: inf, far
+        reach = 2 * speed * settings.max_duration + velocity ** 2 / (
+            2 * limits.acceleration[index])
+        far = np.abs(knots - position) > reach
+    if far.any():
+        i, k = (int(x) for x in np.argwhere(far)[0])
+        distance = abs(knots[i, k] - position[k])
+        raise GoalRejected("too_long", f"points[{i}].positions[{k}] (joint {names[index[k]]}): "
+                                       f"{knots[i, k]:.6g} rad is {distance:.6g} rad from where "
+                                       f"the joint is ({position[k]:.6g} rad); "
+                                       f"at max_velocity {limits.velocity[index[k]]:.6g} rad/s "
+                                       f"that takes longer than max_duration "
+                                       f"{settings.max_duration:g} s")
+
+
+def _check_end_at_rest(velocities, accelerations, index, names, settings):
+    """A goal ends at rest: a last point with a velocity or acceleration that is not 0 is
+    refused, unless allow_nonzero_velocity_at_trajectory_end (then the joints brake after it,
+    `_end_brakes`)."""
+    if settings.allow_nonzero_velocity_at_trajectory_end:
+        return
+    for field_name, rows, unit in (("velocities", velocities, "rad/s"),
+                                   ("accelerations", accelerations, "rad/s^2")):
+        if rows is not None and np.any(rows[-1] != 0):
+            k = int(np.argmax(rows[-1] != 0))
+            raise GoalRejected("nonzero_end_velocity", f"points[{len(rows) - 1}].{field_name}"
+                                                       f"[{k}] (joint {names[index[k]]}): "
+                                                       f"{rows[-1, k]:.6g} {unit} at the last "
+                                                       f"point; a goal ends at rest (allow_"
+                                                       f"nonzero_velocity_at_trajectory_end "
+                                                       f"is false)")
+
+
+def _check_knot_limits(velocities, accelerations, used, duration, index, names, limits,
+                       settings):
+    """Given knot velocities and accelerations (points `used` on) against the limits, before
+    anything is planned. The plan's peaks are at least these values, so with on_limit "reject"
+    one above its limit is refused as the planner would; with "scale" a stretch of time by k
+    makes them v/k and a/k^2, so the plan lasts at least `duration` (s) times
+    max(|v| / max_velocity, sqrt(|a| / max_acceleration)), which must not exceed max_duration."""
+    worst = None  # (stretch, field, point, joint, value, limit, unit)
+    for field_name, kind, rows, limit, power, unit in (
+            ("velocities", "velocity", velocities, limits.velocity[index], 1, "rad/s"),
+            ("accelerations", "acceleration", accelerations, limits.acceleration[index], 2,
+             "rad/s^2")):
+        if rows is None or len(rows) <= used:
+            continue
+        with np.errstate(over="ignore"):  # 1e308 / 1e-3: inf, above any limit
+            ratio = np.abs(rows[used:]) / limit
+        i, k = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if not ratio[i, k] > 1 + _KNOT_LIMIT_TOLERANCE:
+            continue
+        value = rows[used + i, k]
+        if settings.on_limit == "reject":
+            raise GoalRejected(f"{kind}_limit", f"points[{used + i}].{field_name}[{k}] (joint "
+                                                f"{names[index[k]]}): {value:.6g} {unit} is above "
+                                                f"max_{kind} {limit[k]:.6g} {unit} "
+                                                f"(on_limit='reject')")
+        stretch = (ratio[i, k] / (1 + _KNOT_LIMIT_TOLERANCE)) ** (1 / power)
+        if worst is None or stretch > worst[0]:
+            worst = (stretch, field_name, used + i, k, value, limit[k], unit, kind)
+    if worst is not None and not duration * worst[0] <= settings.max_duration:
+        stretch, field_name, i, k, value, limit, unit, kind = worst
+        raise GoalRejected("too_long", f"points[{i}].{field_name}[{k}] (joint {names[index[k]]}):"
+                                       f" {value:.6g} {unit} needs time stretched {stretch:.4g}x "
+                                       f"to fit max_{kind} {limit:.6g} {unit}, so the goal "
+                                       f"would last {duration * stretch:.6g} s, more than "
+                                       f"max_duration {settings.max_duration:g} s")
+
+
+_KNOT_LIMIT_TOLERANCE = 1e-12
+"""Relative: a knot value this far above its limit still fits (the planner's tolerance)."""
+
+
+def _end_brakes(trajectory, goal_start, index, limits):
+    """Parts that bring the joints still moving at the end of `trajectory` (started at
+    `goal_start` s) to rest within max_acceleration (`stop`), each from its own arrival: the
+    velocity goes on from the one the last segment arrives with, d/dt sum c_k t^k at its end,
+    so it does not step."""
+    arrivals = trajectory.knot_times[-1]
+    velocity = np.empty(len(index))  # rad/s, at each joint's arrival
+    for k in range(len(index)):
+        breaks, coefficients = trajectory.polynomials(k)
+        powers = (breaks[-1] - breaks[-2]) ** np.arange(coefficients.shape[1] - 1)
+        velocity[k] = coefficients[-1, 1:] @ (np.arange(1, len(powers) + 1) * powers)
+    parts = []
+    for arrival in np.unique(arrivals[velocity != 0]):
+        joints = np.flatnonzero((arrivals == arrival) & (velocity != 0))
+        parts.append(Part(goal_start + arrival, index[joints],
+                          stop(trajectory.knot_positions[-1, joints], velocity[joints],
+                               limits.acceleration[index[joints]])))
+    return parts
+
+
+def _check_duration(motion, start, time_scale, max_duration):
+    """A motion (brakes included) that lasts longer than max_duration from `start` is too long,
+    checked before its positions are sampled (NaN counts as too long)."""
+    duration = motion.end - start
+    if not duration <= max_duration:
+        raise GoalRejected("too_long", f"the plan lasts {duration:.6g} s"
+                                       + (f" (time stretched {time_scale:.4g}x to fit the limits)"
+                                          if time_scale > 1 else "")
+                                       + f", more than max_duration {max_duration:g} s")
+
+
 def _goal_detail(error, index, names):
     """A core error's message with joint indices of the goal replaced by the joint's name."""
     text = str(error)
@@ -243,10 +386,16 @@ POSITION_ROUNDING = 1e-12
 """rad: how far past a joint limit a sampled position may be by rounding alone."""
 
 
+SAMPLE_CHUNK = 1 << 16
+"""Ticks sampled at once by the position check: its memory is bounded by this, not by the
+motion's duration (which `_check_duration` bounds, and with it the time)."""
+
+
 def _check_position_limits(motion, start, limits, names, sample_period):
     """Reject a motion whose positions leave the joint limits between the knots (overshoot) at
     a tick of the stream. A part whose position bounds (the convex hulls of its segments) stay
-    within the limits has no such tick: only the others are sampled."""
+    within the limits has no such tick: only the others are sampled, SAMPLE_CHUNK ticks at a
+    time."""
     end = motion.end
     if not np.isfinite(end):
         return
@@ -259,14 +408,17 @@ def _check_position_limits(motion, start, limits, names, sample_period):
             continue
         if t is None:
             t = np.arange(start, end + sample_period, sample_period)
-        q = part.trajectory.sample(np.clip(t - part.start, 0, None))[0]
-        bad = np.argwhere((q < low - POSITION_ROUNDING) | (q > high + POSITION_ROUNDING))
-        if len(bad):
-            i, k = (int(x) for x in bad[0])
-            raise GoalRejected("position_limit", f"the trajectory leaves the limits of joint "
-                                                 f"{names[part.joints[k]]} at t = "
-                                                 f"{t[i] - start:.3f} s ({q[i, k]:.6g} rad, "
-                                                 f"limits {low[k]:.6g}..{high[k]:.6g} rad)")
+        for first in range(0, len(t), SAMPLE_CHUNK):
+            ticks = t[first:first + SAMPLE_CHUNK]
+            q = part.trajectory.sample(np.clip(ticks - part.start, 0, None))[0]
+            bad = np.argwhere((q < low - POSITION_ROUNDING) | (q > high + POSITION_ROUNDING))
+            if len(bad):
+                i, k = (int(x) for x in bad[0])
+                raise GoalRejected("position_limit", f"the trajectory leaves the limits of joint "
+                                                     f"{names[part.joints[k]]} at t = "
+                                                     f"{ticks[i] - start:.3f} s ({q[i, k]:.6g} "
+                                                     f"rad, limits {low[k]:.6g}..{high[k]:.6g} "
+                                                     f"rad)")
 
 
 def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame, base_frame,
@@ -275,7 +427,8 @@ def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame
     cannot start from a moving arm without a velocity jump, so if the state of `motion` at
     `start` moves, every joint first brakes to rest at max_acceleration, and the line starts
     where they stopped. joint_index: the node's joints as indices into robot.joint_names;
-    poses: (xyz m, quaternion xyzw) in base_frame. Raises GoalRejected."""
+    poses: (xyz m, quaternion xyzw) in base_frame; settings: `cartesian.CartesianSettings`, whose
+    max_duration bounds the line and the brake together. Raises GoalRejected."""
     from .cartesian import plan_cartesian_goal
 
     q0, v0, _ = motion.sample(start)
@@ -288,4 +441,6 @@ def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame
     line = plan_cartesian_goal(robot, joint_index, q_line, poses, times, frame, base_frame,
                                limits, settings, sample_period)
     parts.append(Part(line_start, joints, line))
-    return Motion(q0, tuple(parts))
+    result = Motion(q0, tuple(parts))
+    _check_duration(result, start, line.time_scale, settings.max_duration)
+    return result
