@@ -263,11 +263,23 @@ def test_without_pass_through_the_arm_stops_at_the_via_pose(panda):
 
 # --- rejections ----------------------------------------------------------------------------------
 
-def test_a_pose_two_metres_away_is_unreachable(panda):
+def test_a_pose_two_metres_away_is_unreachable_whatever_the_timing(panda):
+    """Beyond the arm's reach (its links laid end to end from joint 1): refused up front, with
+    the same answer timed from the limits or in 4 s."""
     _, _, goal = line_goal(panda, step=(2.0, 0.0, 0.0))
+    errors = [rejection(panda, None, panda.home, [goal], times, sample_period=PERIOD)
+              for times in (None, [4.0])]
+    assert [e.reason for e in errors] == ["unreachable"] * 2
+    assert errors[0].detail == errors[1].detail
+    assert "poses[0] (p = (" in errors[0].detail and "panda_joint1" in errors[0].detail
+
+
+def test_a_pose_within_reach_that_the_ik_cannot_reach(panda):
+    """0.6 m on: inside the bound of the reach, outside the workspace; the IK finds out where
+    along the line (the target leaves the workspace, or the stretching arm reaches a singularity
+    first)."""
+    _, _, goal = line_goal(panda, step=(0.6, 0.0, 0.0))
     error = rejection(panda, None, panda.home, [goal], None, sample_period=PERIOD)
-    # The issue allows either: the target leaves the workspace, or the stretching arm reaches a
-    # singularity first.
     assert error.reason in ("unreachable", "singularity")
     assert "t = " in error.detail and "p = (" in error.detail
 

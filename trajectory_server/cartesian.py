@@ -63,12 +63,21 @@ robot's home; fingers mid-range (`Robot.configuration`).
 
 Checks
 ------
+Before anything is solved: at most ``max_points`` poses (``pass_through``: at most
+PASS_THROUGH_MAX_POSES), times as for joint goals (steps of at least 1 ns, the last within
+``max_duration``: ``too_long``), and every pose within the arm's reach (``_Arm.check_reach``:
+``unreachable`` whatever the timing). A time law longer than ``max_duration`` is ``too_long``
+before its samples are made, so at most max_duration / sample_period of them (plus the poses) are
+solved, each from the segment it is on (`_Progress`): the work is linear in the poses.
+
 Walking along the samples, the first that fails gives the reason; at one sample in this order:
 ``unreachable`` (no convergence within MAX_IK_ITERATIONS), ``singularity`` (min_j s_j <
 singularity_threshold), ``joint_jump`` (a joint moves more than max_joint_step between samples,
 whatever on_limit says). Then the joint velocity and acceleration limits on the samples' finite
 differences: ``on_limit="scale"`` stretches the time law uniformly (q(s(t / k)): velocities 1/k,
-accelerations 1/k^2) and solves again, ``"reject"`` raises ``velocity_limit`` or
+accelerations 1/k^2) and solves again (up to _MAX_STRETCHES times, then as ``"reject"``: the
+samples move with the stretch, so the IK's finite differences need not shrink with it),
+``"reject"`` raises ``velocity_limit`` or
 ``acceleration_limit`` (linear, whose velocity jumps by design, has no acceleration check, as for
 joint goals). Input errors: ``unknown_frame``, ``frame_not_fixed`` (a base frame that moves with
 the joints), ``not_finite``, ``quaternion_not_unit`` (|q| - 1 beyond 1e-6), ``invalid_input``,
@@ -78,11 +87,13 @@ rotation: poses are compared as rotation matrices).
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import eigenpy
 import numpy as np
 import pinocchio
 
+from .bounds import check_bounds, check_times
 from .errors import GoalRejected, TrajectoryError
 from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan
 from .lspb import PSEUDO_VIA_FRACTION, blends
@@ -102,6 +113,10 @@ UNIT_QUATERNION_TOLERANCE = 1e-6
 _LIMIT_TOLERANCE = 1e-9          # relative, on the finite-difference joint limit checks
 _STRETCH_MARGIN = 1e-3           # relative, added to a joint-limit stretch (the grid moves)
 _MAX_STRETCHES = 8
+PASS_THROUGH_MAX_POSES = 100
+"""The most poses a pass_through goal may have: its time law is one LSPB over all segments at
+once (a segment is a joint of it), so its work grows with the square of their number (100 poses
+take ~0.2 s, 300 ~2 s, 1000 ~20 s and 2 GB)."""
 _SVD_OPTIONS = int(eigenpy.DecompositionOptions.ComputeThinU) | int(
     eigenpy.DecompositionOptions.ComputeThinV)
 
@@ -121,8 +136,11 @@ class CartesianSettings:
     ik_orientation_tolerance: float = 1e-3  # rad
     singularity_threshold: float = 0.01     # smallest singular value of the 6 x n Jacobian
     max_joint_step: float = 0.1             # rad per sample; well above max_velocity / rate_hz
+    max_points: int = 10_000                # poses per goal
+    max_duration: float = 600.0             # s: bounds the IK samples, max_duration / period
 
     def __post_init__(self):
+        check_bounds(self)
         if self.interpolator not in METHODS:
             raise ValueError(f"interpolator: {self.interpolator!r} is not one of "
                              f"{', '.join(METHODS)}")
@@ -209,8 +227,17 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
                                              f"{limits.lower[j]:.6g}..{limits.upper[j]:.6g} rad")
     if not sample_period > 0:
         raise GoalRejected("invalid_input", f"sample_period: {sample_period} s must be positive")
+    if len(poses) > settings.max_points:
+        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses, more than max_points "
+                                              f"{settings.max_points}")
+    if settings.pass_through and settings.interpolator == "lspb" and \
+            len(poses) > PASS_THROUGH_MAX_POSES:
+        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses with pass_through, "
+                                              f"more than {PASS_THROUGH_MAX_POSES} (its time law "
+                                              f"couples every segment)")
     goal_positions, goal_rotations = arm.to_world(*_goal_poses(poses))
-    goal_times = _goal_times(times, len(goal_positions))
+    goal_times = _goal_times(times, len(goal_positions), settings)
+    arm.check_reach(goal_positions, goal_rotations, settings)
     start_position, start_rotation = arm.placement(start)
     if goal_times is not None and goal_times[0] == 0.0:
         _check_start(arm, start_position, start_rotation, goal_positions[0], goal_rotations[0],
@@ -222,6 +249,16 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
     path, law = _time_law(path, None if goal_times is None else np.diff(goal_times, prepend=0.0),
                           settings, arm)
     return _solve(arm, path, law, start, limits, settings, sample_period)
+
+
+def _check_duration(duration, time_scale, settings):
+    """A time law longer than max_duration (s) is too long: checked before its samples are
+    made, so that their number stays within max_duration / sample_period (plus the poses)."""
+    if not duration <= settings.max_duration:
+        raise GoalRejected("too_long", f"the Cartesian path lasts {duration:.6g} s"
+                                       + (f" (time stretched {time_scale:.4g}x to fit the limits)"
+                                          if time_scale > 1 else "")
+                                       + f", more than max_duration {settings.max_duration:g} s")
 
 
 # --- robot ---------------------------------------------------------------------------------------
@@ -238,12 +275,13 @@ class _Arm:
                 raise GoalRejected("unknown_frame", f"{field}: no frame {name!r} in the model of "
                                                     f"{robot.name}")
         self.model, self.data = model, model.createData()
-        self.tip_id = model.getFrameId(frame)
+        self.tip_id, self.tip_name = model.getFrameId(frame), frame
         self.base_frame = base_frame or model.frames[0].name
         self.joint_index = np.arange(len(robot.joint_names)) if joint_index is None else \
             np.asarray(joint_index, dtype=int)
         self.joint_names = [robot.joint_names[i] for i in self.joint_index]
-        joints = [model.joints[model.getJointId(name)] for name in self.joint_names]
+        self.joint_ids = [model.getJointId(name) for name in self.joint_names]
+        joints = [model.joints[joint_id] for joint_id in self.joint_ids]
         self.q = robot.configuration(robot.home)
         self.q_index = np.array([joint.idx_q for joint in joints], dtype=int)
         self.continuous = np.array([joint.nq == 2 for joint in joints], dtype=bool)
@@ -261,6 +299,52 @@ class _Arm:
         pinocchio.framesForwardKinematics(model, self.data, self.q)
         self.base_position = self.data.oMf[base].translation.copy()
         self.base_rotation = self.data.oMf[base].rotation.copy()
+        self.reach_joint, self.reach_center, self.reach = self._reach()
+
+    def _reach(self):
+        """(name, origin (3,) m, radius m) of a ball that holds the tip frame for every value of
+        the driven joints: the origin of the first driven joint on the tip's chain (the joints
+        before it stay at home), and the sum of the translations of the joint placements after
+        it and of the tip frame's own placement, plus the travel of prismatic joints (a chain of
+        rotations cannot reach farther than its links laid end to end). No driven joint on the
+        chain: None (the tip does not move); a joint that is neither revolute nor prismatic:
+        radius inf."""
+        model, data = self.model, self.data
+        frame = model.frames[self.tip_id]
+        chain = list(model.supports[frame.parentJoint])[1:]  # from the root, without universe
+        driven_ids = set(self.joint_ids)
+        driven = [joint_id in driven_ids for joint_id in chain]
+        if not any(driven):
+            return None, None, None
+        first = driven.index(True)
+        joint_id = chain[first]
+        center = (data.oMi[model.parents[joint_id]] * model.jointPlacements[joint_id]).translation
+        radius = float(np.linalg.norm(frame.placement.translation))
+        for k, joint_id in enumerate(chain[first:]):
+            if k:
+                radius += float(np.linalg.norm(model.jointPlacements[joint_id].translation))
+            kind = model.joints[joint_id].shortname()
+            if kind.startswith("JointModelP") and kind != "JointModelPlanar":  # prismatic
+                q = model.joints[joint_id].idx_q
+                radius += max(abs(model.lowerPositionLimit[q]), abs(model.upperPositionLimit[q]))
+            elif not kind.startswith("JointModelR"):
+                radius = np.inf
+        return model.names[chain[first]], center.copy(), radius
+
+    def check_reach(self, positions, rotations, settings):
+        """Poses (world, (N, 3) m) farther from the first driven joint than the arm reaches
+        (`_reach`, plus ik_position_tolerance) are unreachable, whatever the timing."""
+        if self.reach is None:
+            return
+        distance = np.linalg.norm(positions - self.reach_center, axis=1)
+        far = distance > self.reach + settings.ik_position_tolerance
+        if far.any():
+            i = int(np.argmax(far))
+            pose = _pose_text(self, positions[i], rotations[i])
+            raise GoalRejected("unreachable", f"poses[{i}] ({pose}) is {distance[i]:.4g} m from "
+                                              f"joint {self.reach_joint}, farther than the arm "
+                                              f"reaches ({self.reach:.4g} m, its links to "
+                                              f"{self.tip_name} laid end to end)")
 
     def set(self, positions):
         """Write arm positions (J,) rad into the configuration buffer q (continuous joints as cos,
@@ -333,8 +417,9 @@ def _goal_poses(poses):
     return positions, rotations
 
 
-def _goal_times(times, count):
-    """time_from_start (N,) s -> the array, or None when the timing comes from the limits."""
+def _goal_times(times, count, settings):
+    """time_from_start (N,) s -> the array, or None when the timing comes from the limits; steps
+    and the last time as for joint goals (`bounds.check_times`)."""
     if times is None:
         return None
     t = np.array(times, dtype=float).reshape(-1)
@@ -355,6 +440,7 @@ def _goal_times(times, count):
     if t[0] == 0 and count == 1:
         raise GoalRejected("time_not_increasing", "poses[0] at time 0 is the only pose: nothing "
                                                   "to move to")
+    check_times(t, settings.max_duration, "times[{}]")
     return t
 
 
@@ -404,23 +490,45 @@ class _Path:
         return velocity, acceleration
 
     def at(self, progress):
-        """Progress (K, M) -> world positions (K, 3), rotations (K, 3, 3) and the increments
-        (K-1, 6) between consecutive samples (exact in position; in angle exact while one segment
-        moves, first order in a blend: the warm start's prediction only)."""
-        positions = self.positions[0] + progress @ self.steps
-        first_unfinished = np.count_nonzero(progress >= 1.0, axis=1)
-        rotations = self.rotations[first_unfinished]
-        for i, turn in enumerate(self.turns):
-            rows = np.flatnonzero((first_unfinished <= i) & (progress[:, i] > 0))
-            if len(rows):
-                rotations[rows] = rotations[rows] @ np.array(
-                    [pinocchio.exp3(s * turn) for s in progress[rows, i]])
-        step = np.diff(progress, axis=0)
-        increments = np.hstack([np.diff(positions, axis=0), step @ self.world_turns])
+        """`_Progress` of K samples -> world positions (K, 3), rotations (K, 3, 3) and the
+        increments (K-1, 6) between consecutive samples (exact in position; in angle exact while
+        one segment moves, first order in a blend: the warm start's prediction only). Each
+        sample starts from the pose of its first unfinished segment b and adds the segments
+        that move there: p_b + sum s_i dp_i, R_b prod exp3(s_i w_i); so the work is linear in
+        the samples and the segments."""
+        first = progress.finished
+        positions = self.positions[first]
+        rotations = self.rotations[first]
+        turning = np.zeros((len(first) - 1, 3))
+        for i, rows, s, _ in progress.moving:
+            index = np.arange(rows.start, rows.stop)
+            unfinished = first[rows] <= i
+            positions[index[unfinished]] += s[unfinished, None] * self.steps[i]
+            turned = unfinished & (s > 0)
+            if turned.any():
+                rotations[index[turned]] = rotations[index[turned]] @ np.array(
+                    [pinocchio.exp3(x * self.turns[i]) for x in s[turned]])
+            # s is 0 before these rows and 1 after them: how it rises from row - 1 to row
+            rises = np.diff(s, prepend=0.0, append=1.0)
+            pairs = np.arange(rows.start - 1, rows.stop)
+            inside = (pairs >= 0) & (pairs < len(turning))
+            turning[pairs[inside]] += rises[inside, None] * self.world_turns[i]
+        increments = np.hstack([np.diff(positions, axis=0), turning])
         return positions, rotations, increments
 
 
 # --- time law ------------------------------------------------------------------------------------
+
+class _Progress(NamedTuple):
+    """The progress of every segment at K sorted sample times, sparse: `finished` (K,) how many
+    segments have s >= 1 there (the index of the first unfinished one); `moving`, in segment
+    order, (segment i, rows (a slice), s (n,), ds/dt (n,)) over the rows where s_i may be
+    neither 0 nor 1 (before them it is 0, after them 1, and ds/dt 0); `resting` (K,): ds/dt = 0
+    for every segment."""
+    finished: np.ndarray
+    moving: list
+    resting: np.ndarray
+
 
 class _TimeLaw:
     """Progress of each segment in time: `parts` (start s, one-or-more-joint Trajectory, segment
@@ -433,12 +541,40 @@ class _TimeLaw:
         self.duration = float(knot_times[-1])
 
     def progress(self, t):
-        """t (K,) s -> s (K, M) and ds/dt (K, M)."""
-        s = np.zeros((len(t), self.segments))
-        velocity = np.zeros_like(s)
+        """t (K,) s, sorted -> `_Progress`. Each part is sampled only at the times where it
+        runs, 0 < t - start < its duration (at or before its start s = 0, at or after its end
+        s = 1, exactly), so the work is linear in K and the segments."""
+        count = len(t)
+        ends = np.zeros(count + 1, dtype=int)  # segments that end at each row, then summed
+        finished = np.zeros(count, dtype=int)
+        resting = np.ones(count, dtype=bool)
+        moving = []
         for start, trajectory, columns in self.parts:
-            s[:, columns], velocity[:, columns], _ = trajectory.sample(t - start)
-        return s, velocity
+            lo = int(np.searchsorted(t, start, side="right"))
+            hi = _first_at_or_after(t, start, trajectory.duration, lo)
+            segments = np.arange(self.segments)[columns]
+            ends[hi] += len(segments)
+            if hi == lo:  # no sample while it runs
+                continue
+            rows = slice(lo, hi)
+            s, velocity, _ = trajectory.sample(t[rows] - start)
+            moving += [(i, rows, s[:, k], velocity[:, k]) for k, i in enumerate(segments)]
+            finished[rows] += np.count_nonzero(s >= 1.0, axis=1)
+            resting[rows] &= ~velocity.any(axis=1)
+        finished += np.cumsum(ends[:-1])
+        moving.sort(key=lambda entry: entry[0])
+        return _Progress(finished, moving, resting)
+
+
+def _first_at_or_after(t, start, duration, lo):
+    """The first index k >= lo of the sorted times t (K,) with t[k] - start >= duration, as the
+    subtraction rounds (monotone in t, so a binary search near start + duration finds it)."""
+    k = max(int(np.searchsorted(t, start + duration)), lo)
+    while k > lo and t[k - 1] - start >= duration:
+        k -= 1
+    while k < len(t) and t[k] - start < duration:
+        k += 1
+    return k
 
 
 def _time_law(path, durations, settings, arm):
@@ -450,17 +586,21 @@ def _time_law(path, durations, settings, arm):
     if pass_through and durations is not None:
         return _pass_through_law(path, durations, settings, arm)
     velocity, acceleration = path.progress_limits(settings)
+    plans = {}  # segments with the same duration and limits (evenly spaced poses) share a plan
 
     def segment(i, duration, on_limit):
         moving = np.isfinite(velocity[i]) or np.isfinite(acceleration[i])
         if duration is None and not moving:
             duration = MIN_SEGMENT_DURATION
-        try:
-            return plan([0.0, 1.0], None if duration is None else [0.0, duration], method=method,
-                        max_velocity=velocity[i], max_acceleration=acceleration[i],
-                        on_limit=on_limit)
-        except TrajectoryError as error:
-            raise _limit_rejection(error, path, i, duration, settings, arm) from None
+        key = (duration, on_limit, velocity[i], acceleration[i])
+        if key not in plans:
+            try:
+                plans[key] = plan([0.0, 1.0], None if duration is None else [0.0, duration],
+                                  method=method, max_velocity=velocity[i],
+                                  max_acceleration=acceleration[i], on_limit=on_limit)
+            except TrajectoryError as error:
+                raise _limit_rejection(error, path, i, duration, settings, arm) from None
+        return plans[key]
 
     laws = [segment(i, None if durations is None else durations[i], settings.on_limit)
             for i in range(m)]
@@ -478,6 +618,8 @@ def _time_law(path, durations, settings, arm):
 def _limit_rejection(error, path, i, duration, settings, arm):
     """A progress-law TrajectoryError in the words of the Cartesian limits."""
     where = f"segment {i} (to pose {_pose_text(arm, path.positions[i + 1], path.rotations[i + 1])})"
+    if error.field == "times":  # no stretch up to the planner's bound fits: its words
+        return GoalRejected(error.reason, f"{where} in {duration:g} s: {error}")
     if error.reason in ("velocity_limit", "acceleration_limit"):
         kind = "velocity" if error.reason == "velocity_limit" else "acceleration"
         unit = "/s" if kind == "velocity" else "/s^2"
@@ -578,15 +720,15 @@ def _solve(arm, path, law, start, limits, settings, sample_period):
         raise GoalRejected("singularity", f"{len(start)} driven joints cannot follow a 6-D pose "
                                           f"(the 6 x {len(start)} Jacobian is singular everywhere)")
     stretch = 1.0
-    for _ in range(_MAX_STRETCHES):
+    for attempt in range(_MAX_STRETCHES):
+        _check_duration(law.duration * stretch, law.time_scale * stretch, settings)
         times, knot_index = _sample_times(law.duration * stretch, law.knot_times * stretch,
                                           sample_period)
-        progress, progress_velocity = law.progress(times / stretch)
+        progress = law.progress(times / stretch)
         target_positions, target_rotations, increments = path.at(progress)
         solutions, errors, tip_rotations, sigma = _solve_samples(
             arm, target_positions, target_rotations, increments, start, limits, settings, times)
-        velocities, accelerations = _finite_differences(times, solutions,
-                                                        np.all(progress_velocity == 0, axis=1))
+        velocities, accelerations = _finite_differences(times, solutions, progress.resting)
         velocity_ratio = np.max(np.abs(velocities) / limits.velocity, axis=0, initial=0.0)
         acceleration_ratio = np.zeros_like(velocity_ratio) if law.method == "linear" else \
             np.max(np.abs(accelerations) / limits.acceleration, axis=0, initial=0.0)
@@ -596,7 +738,9 @@ def _solve(arm, path, law, start, limits, settings, sample_period):
             tips = arm.to_base(target_positions - errors[:, :3], tip_rotations)
             return CartesianTrajectory(law.method, times, solutions, velocities, knot_index,
                                        law.time_scale * stretch, base_targets, tips, sigma)
-        if settings.on_limit == "reject":
+        if settings.on_limit == "reject" or attempt == _MAX_STRETCHES - 1:
+            # (stretching changes the samples, so IK residuals need not shrink with it: after
+            # _MAX_STRETCHES the limits are reported as not met)
             over_velocity = velocity_ratio.max() > 1 + _LIMIT_TOLERANCE
             kind = "velocity" if over_velocity else "acceleration"
             values = velocities if over_velocity else accelerations
@@ -604,13 +748,13 @@ def _solve(arm, path, law, start, limits, settings, sample_period):
             i, j = np.unravel_index(np.argmax(np.abs(values) / limit), values.shape)
             k = i if over_velocity else i + 1  # accelerations are at the interior samples
             unit = "rad/s" if over_velocity else "rad/s^2"
+            how = "on_limit='reject'" if settings.on_limit == "reject" else \
+                f"still, after stretching time {stretch:.4g}x in {_MAX_STRETCHES} tries"
             raise GoalRejected(f"{kind}_limit", f"at t = {times[k]:.4f} s ("
                                f"{_pose_text(arm, target_positions[k], target_rotations[k])}): "
                                f"joint {arm.joint_names[j]} needs {abs(values[i, j]):.4g} {unit},"
-                               f" over max_{kind} {limit[j]:.4g} {unit} (on_limit='reject')")
+                               f" over max_{kind} {limit[j]:.4g} {unit} ({how})")
         stretch *= ratio * (1 + _STRETCH_MARGIN)
-    raise GoalRejected("internal", f"the joint limits still did not hold after stretching time "
-                                   f"{stretch:.4g}x")  # pragma: no cover - k fits in one or two
 
 
 def _finite_differences(times, positions, resting):
