@@ -367,8 +367,8 @@ class TrajectoryServer(Node):
         value = self.get_parameter
         return CartesianSettings(
             interpolator="quintic" if settings.interpolator == "auto" else settings.interpolator,
-            pass_through=settings.pass_through,
-            on_limit=settings.on_limit,
+            pass_through=settings.pass_through, on_limit=settings.on_limit,
+            max_points=settings.max_points, max_duration=settings.max_duration,
             **{name: float(value(name).value) for name in CARTESIAN_NUMBERS})
 
     # --- the state, for the controller interfaces -------------------------------------------
