@@ -173,7 +173,8 @@ def test_types_say_what_the_defaults_are():
 
 def test_defaults_agree_with_the_cores_settings():
     cartesian = CartesianSettings()
-    floats = [f.name for f in dataclasses.fields(CartesianSettings) if f.type in (float, "float")]
+    floats = [f.name for f in dataclasses.fields(CartesianSettings) if f.type in (float, "float")
+              and f.name != "max_duration"]  # shared with Settings, checked below
     assert sorted(floats) == sorted(CARTESIAN_NUMBERS)
     for name in CARTESIAN_NUMBERS:
         assert TABLE[name].default == getattr(cartesian, name), name

@@ -214,7 +214,8 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
     0: from the Cartesian limits; a first pose at 0 must be the current tip pose. limits: the
     driven joints' `motion.Limits` (None: the robot's). sample_period: seconds, 1 / rate_hz.
     """
-    arm = _Arm(robot, joint_index, frame, base_frame)
+    arm, goal_positions, goal_rotations, goal_times = check_cartesian_goal(
+        robot, joint_index, poses, times, frame, base_frame, settings)
     index = arm.joint_index
     if limits is None:
         limits = Limits(robot.lower[index], robot.upper[index], robot.max_velocity[index],
@@ -227,17 +228,6 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
                                              f"{limits.lower[j]:.6g}..{limits.upper[j]:.6g} rad")
     if not sample_period > 0:
         raise GoalRejected("invalid_input", f"sample_period: {sample_period} s must be positive")
-    if len(poses) > settings.max_points:
-        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses, more than max_points "
-                                              f"{settings.max_points}")
-    if settings.pass_through and settings.interpolator == "lspb" and \
-            len(poses) > PASS_THROUGH_MAX_POSES:
-        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses with pass_through, "
-                                              f"more than {PASS_THROUGH_MAX_POSES} (its time law "
-                                              f"couples every segment)")
-    goal_positions, goal_rotations = arm.to_world(*_goal_poses(poses))
-    goal_times = _goal_times(times, len(goal_positions), settings)
-    arm.check_reach(goal_positions, goal_rotations, settings)
     start_position, start_rotation = arm.placement(start)
     if goal_times is not None and goal_times[0] == 0.0:
         _check_start(arm, start_position, start_rotation, goal_positions[0], goal_rotations[0],
@@ -249,6 +239,26 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
     path, law = _time_law(path, None if goal_times is None else np.diff(goal_times, prepend=0.0),
                           settings, arm)
     return _solve(arm, path, law, start, limits, settings, sample_period)
+
+
+def check_cartesian_goal(robot, joint_index, poses, times, frame, base_frame, settings):
+    """What can be checked of a Cartesian goal without planning it: the frames, the count of
+    poses, each pose, the times, the reach. Returns the _Arm, the poses' positions (N, 3) m and
+    rotations (N, 3, 3) in the model's root frame, and the times (or None: from the limits);
+    raises GoalRejected. The node checks goals superseded before planning this way too."""
+    arm = _Arm(robot, joint_index, frame, base_frame)
+    if len(poses) > settings.max_points:
+        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses, more than max_points "
+                                              f"{settings.max_points}")
+    if settings.pass_through and settings.interpolator == "lspb" and \
+            len(poses) > PASS_THROUGH_MAX_POSES:
+        raise GoalRejected("too_many_points", f"poses: {len(poses)} poses with pass_through, "
+                                              f"more than {PASS_THROUGH_MAX_POSES} (its time law "
+                                              f"couples every segment)")
+    positions, rotations = arm.to_world(*_goal_poses(poses))
+    goal_times = _goal_times(times, len(positions), settings)
+    arm.check_reach(positions, rotations, settings)
+    return arm, positions, rotations, goal_times
 
 
 def _check_duration(duration, time_scale, settings):

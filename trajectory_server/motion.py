@@ -82,19 +82,11 @@ class JointGoal:
     accelerations: list = field(default=None)
 
 
-def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, sample_period):
-    """The Motion that carries out `goal` from time `start` (seconds), continuing `motion`.
-
-    The state of `motion` at `start` is the first knot: the named joints plan from its position,
-    velocity and (quintic) acceleration; joints left out hold, or brake to rest if they move.
-    If no plan can start from that state within the limits, the named joints brake first and the
-    goal is planned from where they stop. The work is bounded by settings.max_duration: a goal
-    that cannot be done within it is `too_long` before it is planned (`check_times`,
-    `_check_knot_limits`, `_check_travel`), and a plan that lasts longer, brakes included,
-    before it is sampled. A goal ends at rest (`_check_end_at_rest`), or with
-    allow_nonzero_velocity_at_trajectory_end brakes to rest after its last point
-    (`_end_brakes`). Raises GoalRejected.
-    """
+def check_joint_goal(goal, all_joint_names, limits, settings):
+    """What can be checked of a joint goal without planning it: the message's shapes and
+    values, the knots against the position limits, the times, the end at rest, and the knot
+    velocities and accelerations against the limits. Returns the arrays (seconds, radians);
+    raises GoalRejected. The node checks goals superseded before planning this way too."""
     index, knots, times, velocities, accelerations = _goal_arrays(goal, all_joint_names,
                                                                   settings)
     bad = np.argwhere((knots < limits.lower[index]) | (knots > limits.upper[index]))
@@ -111,6 +103,24 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
         _check_end_at_rest(velocities, accelerations, index, all_joint_names, settings)
         _check_knot_limits(velocities, accelerations, used, times[-1], index, all_joint_names,
                            limits, settings)
+    return index, knots, times, velocities, accelerations
+
+
+def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, sample_period):
+    """The Motion that carries out `goal` from time `start` (seconds), continuing `motion`.
+
+    The state of `motion` at `start` is the first knot: the named joints plan from its position,
+    velocity and (quintic) acceleration; joints left out hold, or brake to rest if they move.
+    If no plan can start from that state within the limits, the named joints brake first and the
+    goal is planned from where they stop. The work is bounded by settings.max_duration: a goal
+    that cannot be done within it is `too_long` before it is planned (`check_times`,
+    `_check_knot_limits`, `_check_travel`), and a plan that lasts longer, brakes included,
+    before it is sampled. A goal ends at rest (`_check_end_at_rest`), or with
+    allow_nonzero_velocity_at_trajectory_end brakes to rest after its last point
+    (`_end_brakes`). Raises GoalRejected.
+    """
+    index, knots, times, velocities, accelerations = check_joint_goal(goal, all_joint_names,
+                                                                      limits, settings)
     q0, v0, a0 = motion.sample(start)
     _check_travel(knots, q0[index], v0[index], index, all_joint_names, limits, settings)
     if times is not None:
@@ -150,7 +160,8 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
                     start_velocity=None if method == "linear" else start_velocity,
                     start_acceleration=start_acceleration if method in ACCELERATION_STARTS
                     else None,
-                    max_jerk=None if method != "jerk_limited" else limits.jerk[index])
+                    max_jerk=None if method != "jerk_limited" or limits.jerk is None
+                    else limits.jerk[index])
 
     parts = []
     left_out = np.ones(len(all_joint_names), dtype=bool)
@@ -195,9 +206,10 @@ velocity: at a preemption their acceleration steps)."""
 
 def brake(q, v, a, limits, joints, jerk_limited):
     """A trajectory that brings `joints` (indices) from the state (q, v, a) (J,) each to rest:
-    at max_acceleration (`stop`; the acceleration steps), or with jerk_limited time-optimally
-    under max_acceleration and max_jerk with a continuous acceleration (`jerk.brake`)."""
-    if jerk_limited:
+    at max_acceleration (`stop`; the acceleration steps), or with jerk_limited (given
+    limits.jerk) time-optimally under max_acceleration and max_jerk with a continuous
+    acceleration (`jerk.brake`)."""
+    if jerk_limited and limits.jerk is not None:
         from .jerk import brake as jerk_brake
         return jerk_brake(q[joints], v[joints], a[joints], limits.acceleration[joints],
                           limits.jerk[joints])

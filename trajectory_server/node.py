@@ -45,12 +45,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from .interpolation import METHODS
 from .messages import duration_message, duration_seconds, stamp_ns, time_message
-from .cartesian import CartesianSettings
+from .cartesian import CartesianSettings, check_cartesian_goal
 from .client import FINAL_EVENTS
 from .errors import GoalRejected
 from .limits import Limits
-from .motion import (JointGoal, Motion, Settings, brake_motion, plan_cartesian_motion,
-                     plan_joint_goal)
+from .motion import (JointGoal, Motion, Settings, brake_motion, check_joint_goal,
+                     plan_cartesian_motion, plan_joint_goal)
 from .parameters import (CARTESIAN_NUMBERS, SIM_TIME_PROBLEM, TABLE, Context, ParameterError,
                          per_joint, refusal, robot_context, unknown)
 from .robot import load_robot
@@ -599,13 +599,34 @@ class TrajectoryServer(Node):
                 newer = next((r for r in self._work if r is not None and r.stamp_ns == 0), None)
                 self._planning_goal = request.info
             if newer is not None:
-                with self._lock:
-                    self._mark_final(request.info, "preempted", WARN,
-                                     f"superseded before planning by goal {newer.info.goal_id}")
+                self._supersede(request, newer)
             elif not request.info.final:  # not canceled while it waited
                 self._plan(request)
             self._planning_goal = None
             self._events_ready.trigger()
+
+    def _supersede(self, request, newer):
+        """A goal that a newer one replaces before it is planned: checked as far as it can be
+        without planning (rejected if that fails), else preempted."""
+        try:
+            goal = None
+            if not (isinstance(request.message, JointTrajectory) and not request.message.points):
+                goal = self._goal(request)
+                request = self._resolved(request, goal)
+            if isinstance(goal, JointGoal):
+                check_joint_goal(goal, self.joint_names, request.limits, request.settings)
+            elif goal is not None:
+                check_cartesian_goal(self.robot, self._robot_index, goal.poses, goal.times,
+                                     goal.frame or request.tip_frame, goal.base_frame,
+                                     request.cartesian)
+        except GoalRejected as rejection:
+            with self._lock:
+                self._mark_final(request.info, "rejected", ERROR, rejection.detail,
+                                 reason=rejection.reason, detail=rejection.detail)
+            return
+        with self._lock:
+            self._mark_final(request.info, "preempted", WARN,
+                             f"superseded before planning by goal {newer.info.goal_id}")
 
     def _plan(self, request):
         """Plan one goal and install it, or mark it rejected. An empty JointTrajectory stops:
