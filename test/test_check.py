@@ -629,3 +629,13 @@ def test_a_recorded_limit_that_is_no_number_cannot_be_checked(tmp_path, capsys, 
     assert main([str(path)]) == 2
     err = capsys.readouterr().err
     assert "max_jerk" in err and "Traceback" not in err
+
+
+def test_setpoints_of_another_type_cannot_be_checked(tmp_path, capsys):
+    with Recorder(tmp_path / "odd.mcap", {}) as recorder:
+        recorder.add_topic("/x/joint_setpoints", DiagnosticStatus, QoSProfile(depth=10))
+        recorder.write("/x/joint_setpoints", DiagnosticStatus(name="x"), 1, 1)
+    assert main([str(tmp_path / "odd.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "diagnostic_msgs/msg/DiagnosticStatus, not sensor_msgs/msg/JointState" in err
+    assert "Traceback" not in err

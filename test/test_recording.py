@@ -24,10 +24,11 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from trajectory_server import _cdr
 from trajectory_server.recording import (CHUNK_PERIOD, DEFINITION_SEPARATOR, DamagedRecording,
-                                         Recorder, RecordingError, _dependencies,
-                                         default_path, message_definition, read_recording,
-                                         serialize)
+                                         Recorder, RecordingError, default_path,
+                                         message_definition, read_recording, serialize)
+from trajectory_server.recording_schema import _dependencies
 
 T0 = 1_700_000_000_000_000_000  # ns
 PARAMETERS = {"robot": "panda", "rate_hz": 100.0, "max_velocity": [2.175] * 4 + [2.61] * 3,
@@ -217,6 +218,67 @@ def test_message_definition_dependencies():
         """)
     assert _dependencies(crafted, "pkg") == ["builtin_interfaces/Time", "geometry_msgs/Pose",
                                              "geometry_msgs/Twist", "pkg/Local"]
+
+
+def hand_laid_joint_state():
+    """A JointState and, laid out by hand by the CDR rules (body offsets: each primitive
+    aligned to its size, strings and sequences after a uint32 length, no alignment for the
+    items of an empty sequence), where each value lies in its bytes (4-byte header added)."""
+    msg = JointState(name=["a", "bc"], position=[1.5, -2.0], velocity=[], effort=[])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 17, 25
+    msg.header.frame_id = "f"
+    body = {"header": [(0, 4), (4, 8), (8, 14)],  # sec, nanosec, frame_id: 4 + "f\0"
+            "name": [(16, 20), (20, 26), (28, 35)],  # count at 16 (aligned), "a\0", "bc\0"
+            "position": [(36, 40), (40, 56)],  # count; two doubles at 40 (8-aligned)
+            "velocity": [(56, 60), (60, 60)], "effort": [(60, 64), (64, 64)]}
+    return msg, {field: [(4 + b, 4 + e) for b, e in spans] for field, spans in body.items()}
+
+
+def test_cdr_sizes_and_spans_follow_the_layout_rules():
+    msg, spans = hand_laid_joint_state()
+    data = serialize_message(msg)
+    assert _cdr.field_spans(data, JointState) == spans
+    assert _cdr.message_size(data, JointState) == 68 < len(data)  # rclpy pads the end
+    assert serialize(msg) == data[:68]
+    (sec, _), (nanosec, _), (frame, end) = spans["header"]
+    assert int.from_bytes(data[sec:sec + 4], "little") == 17
+    assert int.from_bytes(data[nanosec:nanosec + 4], "little") == 25
+    assert data[frame + 4:end] == b"f\0"
+    begin, end = spans["position"][1]
+    assert np.frombuffer(data[begin:end], "<f8").tolist() == [1.5, -2.0]
+
+
+
+@pytest.mark.parametrize("msg", [
+    JointState(name=["j1", "joint_2"], position=[0.1, 0.2], velocity=[0.0, 1.0], effort=[]),
+    JointState(), JointState(name=["j"], position=[1.0], effort=[2.0]),
+    JointTrajectory(joint_names=["a", "b"], points=[JointTrajectoryPoint(
+        positions=[1.0, 2.0], accelerations=[3.0], time_from_start=Duration(sec=1))]),
+    DiagnosticStatus(level=b"\x01", name="x", values=[KeyValue(key="k", value="v")])])
+def test_cdr_sizes_agree_with_rosbags(msg):
+    """rosbags (a peer implementation) refuses CDR bytes of any other length than the
+    message's own, and serializes the message to that length."""
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+    data = serialize_message(msg)
+    size = _cdr.message_size(data, type(msg))
+    decoded = store.deserialize_cdr(data[:size], name)
+    assert len(store.serialize_cdr(decoded, name)) == size
+
+
+@pytest.mark.parametrize("damage", ["short", "huge name count", "huge string"])
+def test_cdr_bytes_shorter_than_their_lengths_raise_at_once(damage):
+    msg, spans = hand_laid_joint_state()
+    data = bytearray(serialize_message(msg))
+    if damage == "short":
+        data = data[:50]
+    else:
+        at = spans["name"][0][0] if damage == "huge name count" else spans["name"][1][0]
+        data[at:at + 4] = (2**32 - 1).to_bytes(4, "little")
+    for measure in (_cdr.message_size, _cdr.field_spans):
+        with pytest.raises(_cdr.CdrError, match="too few"):
+            measure(bytes(data), JointState)
 
 
 def test_directory_gets_a_timestamped_file(tmp_path):

@@ -21,7 +21,8 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-import trajectory_server.recording as recording_module
+import trajectory_server.recording_writer as writer_module
+from trajectory_server._cdr import message_size
 from trajectory_server.recording import (CHUNK_SIZE, Recorder, read_recording,
                                          record_path_problem, serialize)
 
@@ -170,7 +171,7 @@ def test_a_writer_that_never_starts_is_reported(tmp_path, monkeypatch):
     def no_process(*args, **kwargs):
         raise OSError(errno.EAGAIN, "Resource temporarily unavailable")
 
-    monkeypatch.setattr(recording_module.subprocess, "Popen", no_process)
+    monkeypatch.setattr(writer_module.subprocess, "Popen", no_process)
     errors = []
     recorder = Recorder(tmp_path / "none.mcap", {}, on_error=errors.append)
     recorder.add_topic(TOPIC, JointState, QoSProfile(depth=10))
@@ -227,7 +228,7 @@ def test_messages_dropped_for_a_full_queue_are_counted_in_lost_and_in_the_file(
     """The writer stopped: the pipe, then the queue (MAX_BACKLOG, made small) fill up, and
     further messages are dropped, never blocking the caller; once the writer goes on, close
     writes all that was queued and the closing record says how many were dropped."""
-    monkeypatch.setattr(recording_module, "MAX_BACKLOG", 64 * 1024)
+    monkeypatch.setattr(writer_module, "MAX_BACKLOG", 64 * 1024)
     recorder = started(tmp_path / "dropped.mcap")
     os.kill(recorder._process.pid, signal.SIGSTOP)
     try:
@@ -247,7 +248,7 @@ def test_messages_dropped_for_a_full_queue_are_counted_in_lost_and_in_the_file(
     assert len(recording.messages) == recorder.written
     assert recording.closing == {"messages": recorder.written, "dropped": dropped,
                                  "closed": True}
-    sent = iter(data[:recording_module.cdr_size(data, JointState)] for data in messages)
+    sent = iter(data[:message_size(data, JointState)] for data in messages)
     assert all(any(kept.data == data for data in sent) for kept in recording.messages[1:])
 
 

@@ -43,11 +43,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import _cdr
 from .messages import key_values, stamp_ns
-from .recording import RecordingError, read_recording
+from .recording_reader import read_recording
+from .recording_schema import RecordingError
 
-CDR_HEADER = 4  # bytes of CDR encapsulation header before the body
 SETPOINTS, STATUS, PLANS = "/joint_setpoints", "/status", "/planned_trajectory"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+"""The type of the setpoints."""
 POSITION_TOLERANCE = 1e-9
 """rad: how far a setpoint step may go beyond max_velocity * dt (position continuity)."""
 ROUNDING = 1e-10
@@ -270,47 +273,41 @@ def _limits(parameters, overrides, joints, stamps_ns, notes):
 
 
 class _Layout(NamedTuple):
-    """Where a JointState's fields lie in its CDR bytes, from one message: its size; the bytes
-    from `start` on that every row of this layout repeats (frame_id, the names: `reference`,
-    where `mask` is 0xFF; the padding between them is not compared, rclpy leaves it
-    uninitialised); the positions and velocities: (offset of the count, count, offset of the
-    doubles) each."""
+    """Where a JointState's fields lie in its CDR bytes, from one message (_cdr.field_spans):
+    its size; the offsets of header.stamp's sec and nanosec; the bytes from `start` on that
+    every row of this layout repeats (frame_id, the names: `reference`, where `mask` is 0xFF;
+    the padding between them is not compared, rclpy leaves it uninitialised); the positions
+    and velocities: (offset of the count, count, offset of the doubles) each."""
     size: int
+    sec: int
+    nanosec: int
     start: int
     reference: np.ndarray
     mask: np.ndarray
     sequences: tuple
 
 
-def _aligned(offset, size):
-    """The first offset at or after `offset` (bytes into the serialized message) aligned to
-    `size` in the CDR body, which starts after the encapsulation header."""
-    return CDR_HEADER + -(-(offset - CDR_HEADER) // size) * size
-
-
-def _layout(first, row):
-    """The _Layout of the JointState `first`, whose CDR bytes are `row`; None unless they are
-    little-endian CDR."""
-    if bytes(row[:2]) != b"\x00\x01":
+def _layout(row, message_class):
+    """The _Layout of the JointState whose CDR bytes are `row` (uint8); None unless they are
+    little-endian CDR with a position for every name."""
+    data = row.tobytes()
+    if data[:2] != _cdr.LITTLE_ENDIAN:
         return None
-    spans, at = [], CDR_HEADER + 8  # after header.stamp
-    for text in [first.header.frame_id, None, *first.name]:  # None: the names' count
-        at = _aligned(at, 4)
-        end = at + 4 + (len(text.encode()) + 1 if text is not None else 0)
-        spans.append(np.arange(at, end))
-        at = end
-    fixed = np.concatenate(spans)
-    repeated = int(fixed[0])
-    mask = np.zeros(int(fixed[-1]) + 1 - repeated, np.uint8)
-    mask[fixed - repeated] = 0xFF
-    sequences = []
-    for count in (len(first.name), len(first.velocity)):
-        at = _aligned(at, 4)
-        start = _aligned(at + 4, 8) if count else at + 4
-        sequences.append((at, count, start))
-        at = start + 8 * count
-    return _Layout(len(row), repeated, row[repeated:repeated + len(mask)] & mask, mask,
-                   tuple(sequences))
+    try:
+        spans = _cdr.field_spans(data, message_class)
+    except _cdr.CdrError:
+        return None
+    (sec, _), (nanosec, _), frame_id = spans["header"]  # std_msgs/Header: stamp, frame_id
+    fixed = [frame_id, *spans["name"]]  # and the names' count, then each name
+    start, stop = fixed[0][0], fixed[-1][1]
+    mask = np.zeros(stop - start, np.uint8)
+    for begin, end in fixed:
+        mask[begin - start:end - start] = 0xFF
+    sequences = tuple((count[0], int.from_bytes(data[slice(*count)], "little"), values[0])
+                      for count, values in (spans["position"], spans["velocity"]))
+    if sequences[0][1] != len(spans["name"]) - 1:
+        return None
+    return _Layout(len(data), sec, nanosec, start, row[start:stop] & mask, mask, sequences)
 
 
 class _Setpoints:
@@ -338,9 +335,13 @@ class _Setpoints:
         if self.problem is not None:
             return
         if self.joints is None:
+            if block.type != JOINT_STATE:
+                self.problem = CheckError(f"{block.topic} carries {block.type}, not "
+                                          f"{JOINT_STATE}")
+                return
             first = block.message(0).message
             self.topic, self.joints = block.topic, list(first.name)
-            self.layout = _layout(first, block.data[0])
+            self.layout = _layout(block.data[0], block.message_class)
             self.has_velocity = len(first.velocity) == len(first.name)
         rows = slice(self.count, self.count + len(block.data))
         self._room(rows.stop)
@@ -385,9 +386,9 @@ class _Setpoints:
 
         if any((columns(at, 1, "<u4") != count).any() for at, count, _ in layout.sequences):
             return False
-        self.stamps[rows] = columns(4, 1, "<i4")[:, 0]
+        self.stamps[rows] = columns(layout.sec, 1, "<i4")[:, 0]
         self.stamps[rows] *= 1_000_000_000
-        self.stamps[rows] += columns(8, 1, "<u4")[:, 0]
+        self.stamps[rows] += columns(layout.nanosec, 1, "<u4")[:, 0]
         (_, joints, positions), (_, _, velocities) = layout.sequences
         self.positions[rows] = columns(positions, joints, "<f8")
         if self.has_velocity:

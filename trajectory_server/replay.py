@@ -5,7 +5,8 @@ import time
 
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from .recording import message_class, read_recording
+from .recording_reader import read_recording
+from .recording_schema import message_class
 
 MATCH_SETTLE = 0.3
 """Seconds to wait once a publisher sees its subscribers: the subscriber's side of the match
