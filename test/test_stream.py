@@ -11,7 +11,8 @@ import time
 import pytest
 from conftest import Harness, start_server, stop_server
 
-from trajectory_server.stream import MachineWatch, TickLoop, realtime_priority
+from trajectory_server.machine_watch import MachineWatch
+from trajectory_server.stream import TickLoop, realtime_priority
 
 
 def _policy_in_thread(priority):

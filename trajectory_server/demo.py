@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .stream import MachineWatch
+from .machine_watch import MachineWatch
 
 SERVER = "/trajectory_server"
 JOINTS = ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4"]
