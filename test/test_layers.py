@@ -7,6 +7,7 @@ import sys
 import pytest
 
 CORE = ["interpolation", "polynomial", "lspb", "jerk", "motion", "stream", "errors", "limits",
+        "bounds",
         "parameters"]
 FORBIDDEN = ("rclpy", "rosidl", "rcl_interfaces", "builtin_interfaces", "pinocchio", "eigenpy",
              "mcap", "matplotlib")
