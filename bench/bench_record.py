@@ -71,9 +71,16 @@ def paired_round(node, seconds, record_to, order):
     return results
 
 
+AHEAD = 200_000
+"""Setpoints the synthetic hour's producer may be ahead of the recorder's writer process (~30 MB
+queued): on a loaded machine the writer falls behind a producer that never waits, and beyond
+MAX_BACKLOG the recorder drops (as it must for a node); the hour is there to time check."""
+
+
 def synthetic_hour(path, hours):
     """A recording of `hours` of 1 kHz setpoints: every joint on a slow sine inside its limits;
-    the number of setpoints. Exits if the recorder lost any (close waits for the writer)."""
+    the number of setpoints. The producer waits while it is AHEAD of the writer. Exits if the
+    recorder lost any (close waits for the writer)."""
     robot = load_robot("panda")
     names = list(robot.joint_names)
     parameters = {"rate_hz": RATE, "max_velocity": robot.max_velocity.tolist(),
@@ -87,6 +94,8 @@ def synthetic_hour(path, hours):
     with Recorder(path, parameters) as recorder:
         recorder.add_topic("/trajectory_server/joint_setpoints", JointState, qos)
         for first in range(0, count, 10_000):  # the sines of 10,000 ticks at a time
+            while first - recorder.written > AHEAD and recorder.error is None:
+                time.sleep(0.05)
             t = np.arange(first, min(first + 10_000, count)) / RATE
             positions = (robot.home + 0.2 * np.sin(omega * t)[:, None]).tolist()
             speeds = np.repeat(0.2 * omega * np.cos(omega * t)[:, None], len(names), 1).tolist()
@@ -110,6 +119,7 @@ def time_check(hours):
         began = time.monotonic()
         count = synthetic_hour(path, hours)
         written = time.monotonic() - began
+        os.sync()  # the kernel's writing back of the file belongs to the writing, not to check
         began = time.monotonic()
         command = subprocess.run([sys.executable, "-m", "trajectory_server", "check", str(path)],
                                  stdout=subprocess.PIPE, text=True)
