@@ -29,8 +29,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from trajectory_server.messages import key_values, stamp_ns  # noqa: E402
 from trajectory_server.machine_watch import MachineWatch  # noqa: E402
+from trajectory_server.messages import key_values, stamp_ns  # noqa: E402
 
 PLAIN_TIMER = """
 import sys, rclpy
