@@ -61,6 +61,13 @@ def test_a_storm_of_1000_goals_gets_1000_answers(harness):
     assert_no_jump(t, q, qd, v_max, a_max)
 
 
+def missed_ticks(h):
+    """The node's missed_ticks from its next `state` status."""
+    seen = len(h.client.statuses)
+    assert h.spin_until(lambda: any(s["event"] == "state" for s in h.client.statuses[seen:]), 5)
+    return int([s for s in h.client.statuses[seen:] if s["event"] == "state"][-1]["missed_ticks"])
+
+
 def hostile_joint_goals(h, rng):
     """Joint goals built from every field's edge values; each is invalid."""
     goals = []
@@ -140,6 +147,7 @@ def test_hostile_goals_are_rejected_while_a_goal_runs(ros, harness, server):
     settle(h)
     start_q, _ = h.last_state()
     rss_before = rss_bytes(server.pid)
+    missed_before = missed_ticks(h)
     plans = len(h.plans)
     running = h.client.publish(h.goal([J3], [[0.4], [-0.4]], [8.0, 16.0]))
     assert h.accepted(running)["event"] == "accepted"
@@ -178,7 +186,9 @@ def test_hostile_goals_are_rejected_while_a_goal_runs(ros, harness, server):
     t, q, qd = h.arrays(origin_ns=origin, since=0.0)
     t, q = t[t <= 16.0], q[t <= 16.0]
     np.testing.assert_allclose(q[:, 2], expected.sample(t)[0][:, 0], atol=1e-9)
-    assert len(t) >= 0.9 * 16.0 * 100  # 100 Hz, a few ticks lost to the machine's stalls at most
+    # Every tick is sent or counted as missed (the machine's stalls): none lost to the goals.
+    ticks = round((t[-1] - t[0]) * 100) + 1
+    assert ticks - len(t) <= missed_ticks(h) - missed_before, (ticks, len(t))
     assert_no_jump(*h.arrays(origin_ns=origin, since=0.0), v_max, a_max)
 
 
