@@ -12,9 +12,10 @@ Timing
   path keeps its shape. For the polynomial methods the peaks then scale exactly as 1/k and 1/k^2,
   so k = max(peak_v / v_max, sqrt(peak_a / a_max)) in one step, applied to the segments' durations
   (h -> k h, their unit form in x = t/h kept) instead of planning again; LSPB keeps its blend
-  acceleration, so k is found by a short fixed-point iteration. LSPB blends that do not fit the given times
-  raise (naming the smallest acceleration that fits) when blend_acceleration was given, or with
-  on_limit="reject"; when they run at max_acceleration, "scale" stretches the time to fit them.
+  acceleration, so k is found by a short fixed-point iteration. LSPB blends that do not fit the
+  given times raise (naming the smallest acceleration that fits) when blend_acceleration was
+  given, or with on_limit="reject"; when they run at max_acceleration, "scale" stretches the time
+  to fit them.
 * ``times=None``: each segment starts from the exact rest-to-rest minimum time of the method for
   its slowest joint (linear: d/v; cubic and spline: max(1.5 d/v, sqrt(6 d/a)); quintic:
   max(1.875 d/v, sqrt((10/sqrt 3) d/a)); LSPB: d/v + v/a, or 2 sqrt(d/a) when it cannot reach v).
@@ -70,7 +71,8 @@ class Trajectory:
     on_limit="scale" (or the limit fit of times=None with coupled segments) applied; with
     synchronize=False, the largest of the joints'. knot_times (N', J): when each joint passes
     each knot (N' = 2N-2 with LSPB pseudo via points, whose original waypoints are reached at
-    their own given times). peak_velocity, peak_acceleration (J,): the exact peaks of |qd| and |qdd|.
+    their own given times). peak_velocity, peak_acceleration (J,): the exact peaks of |qd| and
+    |qdd|.
     """
 
     def __init__(self, method, polynomial, knot_positions, knot_times, time_scale):
@@ -582,7 +584,7 @@ def _knot_times(durations):
     return times
 
 
-# --- limits ----------------------------------------------------------------------------------------
+# --- limits ------------------------------------------------------------------------------------
 
 def _stretch_ratio(candidate, v_max, a_max, stretch_blends, synchronize):
     """Per joint: the stretch of time that would bring its peaks to the limits (<= 1: it fits);

@@ -33,7 +33,8 @@ class Blends:
 
 
 def blends(positions, durations, acceleration, start_velocity=None):
-    """Blend times, slopes and linear times for knots (N, J), durations (N-1, J) and |acceleration| (J,).
+    """Blend times, slopes and linear times for knots (N, J), durations (N-1, J) and
+    |acceleration| (J,).
 
     start_velocity (J,): the first blend starts from it instead of from rest (N >= 3; see below).
 
@@ -102,12 +103,13 @@ def _end_blend_time(td, dq, a):
 
 
 def stretch_needed(b, durations, must_contain=None):
-    """How much longer each segment would have to be for the blends to fit, (N-1, J), > 1 where they don't.
+    """How much longer each segment would have to be for the blends to fit, (N-1, J), > 1 where
+    they don't.
 
     An impossible first or last blend (t_d^2 < 2|dq|/|a|) counts as infinitely short. An overlap
     (negative linear time) needs the blends' share t_d - t_lin to fit in t_d; blend times shrink as
-    the times stretch, so sqrt of that ratio is the factor to try. `must_contain` (bool (N-1,)) marks
-    the segments between pseudo via points, whose linear part must contain their midpoint.
+    the times stretch, so sqrt of that ratio is the factor to try. `must_contain` (bool (N-1,))
+    marks the segments between pseudo via points, whose linear part must contain their midpoint.
     """
     share = durations - b.linear_times
     with np.errstate(invalid="ignore"):

@@ -100,8 +100,8 @@ def heuristic_via_velocities(positions, durations):
 def spline_via_velocities(positions, durations, v_start, v_end):
     """Interior knot velocities of the cubic spline with continuous acceleration (clamped ends).
 
-    Equal acceleration at knot i of the cubic ending there (duration h_a, slope s_a) and of the cubic
-    starting there (h_b, s_b) gives one tridiagonal row:
+    Equal acceleration at knot i of the cubic ending there (duration h_a, slope s_a) and of the
+    cubic starting there (h_b, s_b) gives one tridiagonal row:
         h_b v_{i-1} + 2 (h_a + h_b) v_i + h_a v_{i+1} = 3 (s_a h_b + s_b h_a),
     the N-knot form of the lecture's two-segment example. Solved in O(N) by LAPACK's tridiagonal
     solver (gtsv; the rows are diagonally dominant, so never singular).
@@ -245,8 +245,8 @@ def _hull_matrix(d):
         np.where(k >= i, comb(k, i) * (piece * w) ** np.maximum(k - i, 0) * w ** i, 0.0) @ bernstein
         for piece in range(HULL_PIECES)], axis=1)  # (D+1, P, D+1)
     # A piece's last coefficient is the next one's first: p at the P + 1 ends, then the rest.
-    return np.concatenate([pieces[:, :, 0], pieces[:, -1:, d], pieces[:, :, 1:d].reshape(d + 1, -1)],
-                          axis=1)
+    return np.concatenate([pieces[:, :, 0], pieces[:, -1:, d],
+                           pieces[:, :, 1:d].reshape(d + 1, -1)], axis=1)
 
 
 class PeakBounds(NamedTuple):
