@@ -15,12 +15,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings as hypothesis_settings, strategies as st
 
 from trajectory_server import cartesian as cartesian_module
-from trajectory_server.cartesian import PASS_THROUGH_MAX_POSES, CartesianSettings, tip_pose
+from trajectory_server.cartesian import (PASS_THROUGH_MAX_POSES, CartesianSettings,
+                                        plan_cartesian_motion, tip_pose)
 from trajectory_server.errors import REASONS, GoalRejected
 from trajectory_server.interpolation import METHODS, plan
 from trajectory_server.limits import Limits
-from trajectory_server.motion import (JointGoal, Motion, Settings, brake_motion,
-                                     plan_cartesian_motion, plan_joint_goal)
+from trajectory_server.motion import JointGoal, Motion, Settings, brake_motion, plan_joint_goal
 from trajectory_server.robot import load_robot
 
 ROBOT = load_robot("panda")

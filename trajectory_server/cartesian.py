@@ -95,12 +95,14 @@ import pinocchio
 
 from .bounds import check_bounds, check_times
 from .errors import GoalRejected, TrajectoryError
-from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan
+from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan, stop
 from .lspb import PSEUDO_VIA_FRACTION, blends
 from .limits import Limits
+from .motion import Motion, Part, check_motion_duration
 from .polynomial import PiecewisePolynomial, hermite_segments, time_coefficients
 
-__all__ = ["CartesianSettings", "CartesianTrajectory", "plan_cartesian_goal", "tip_pose",
+__all__ = ["CartesianSettings", "CartesianTrajectory", "plan_cartesian_goal",
+           "plan_cartesian_motion", "tip_pose",
            "DAMPING", "MAX_IK_ITERATIONS"]
 
 DAMPING = 1e-3
@@ -124,7 +126,7 @@ _SVD_OPTIONS = int(eigenpy.DecompositionOptions.ComputeThinU) | int(
 @dataclass(frozen=True)
 class CartesianSettings:
     """How Cartesian goals are planned (the node's parameters). The Cartesian limit defaults are
-    deliberately gentle; tolerances and threshold as issue 4 specifies."""
+    deliberately gentle; the IK tolerances and the singularity threshold are the README's."""
     interpolator: str = "quintic"
     pass_through: bool = False              # lspb: pseudo via poses, every pose reached at its time
     on_limit: str = "scale"                 # "scale" or "reject"
@@ -875,3 +877,26 @@ def _solve_samples(arm, target_positions, target_rotations, increments, start, l
             "singularity", f"at t = {times[k]:.4f} s ({pose}) the smallest singular value of the "
             f"tip Jacobian is {sigma[k]:.4g}, below singularity_threshold {threshold:g}")
     return solutions, errors, tip_rotations, sigma
+
+
+def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame, base_frame,
+                          limits, settings, sample_period):
+    """The Motion that carries out a Cartesian goal from time `start` (seconds): a straight line
+    cannot start from a moving arm without a velocity jump, so if the state of `motion` at
+    `start` moves, every joint first brakes to rest at max_acceleration, and the line starts
+    where they stopped. joint_index: the node's joints as indices into robot.joint_names;
+    poses: (xyz m, quaternion xyzw) in base_frame; settings: `cartesian.CartesianSettings`, whose
+    max_duration bounds the line and the brake together. Raises GoalRejected."""
+    q0, v0, _ = motion.sample(start)
+    joints = np.arange(len(q0))
+    parts, line_start, q_line = [], start, q0
+    if np.any(v0 != 0):
+        brake = stop(q0, v0, limits.acceleration)
+        parts.append(Part(start, joints, brake))
+        line_start, q_line = start + brake.duration, brake.knot_positions[-1]
+    line = plan_cartesian_goal(robot, joint_index, q_line, poses, times, frame, base_frame,
+                               limits, settings, sample_period)
+    parts.append(Part(line_start, joints, line))
+    result = Motion(q0, tuple(parts))
+    check_motion_duration(result, start, line.time_scale, settings.max_duration)
+    return result

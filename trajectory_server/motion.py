@@ -20,7 +20,8 @@ from .interpolation import plan, stop
 class Part:
     start: float          # seconds
     joints: np.ndarray    # indices into the node's joints
-    trajectory: object    # interpolation.Trajectory
+    trajectory: object    # an interpolation.Trajectory (joint goals, brakes) or a
+    #                       cartesian.CartesianTrajectory: duration, sample(t), knot_times
 
     @property
     def end(self):
@@ -146,7 +147,7 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
     method = settings.interpolator
 
     # Limits as small as 1e-300 overflow to inf or NaN in the planner; such a plan is too long
-    # (_check_duration), so numpy need not warn on the way.
+    # (check_motion_duration), so numpy need not warn on the way.
     @np.errstate(all="ignore")
     def planned(start_positions, start_velocity=None, start_acceleration=None):
         return plan(np.vstack([start_positions, knots[1:]]), times, method=method,
@@ -187,7 +188,7 @@ def plan_joint_goal(goal, all_joint_names, motion, start, limits, settings, samp
     if velocities is not None and velocities[-1].any():  # allowed: brake after the end
         parts += _end_brakes(trajectory, goal_start, index, limits)
     result = Motion(q0, tuple(parts))
-    _check_duration(result, start, trajectory.time_scale, settings.max_duration)
+    check_motion_duration(result, start, trajectory.time_scale, settings.max_duration)
     _check_position_limits(result, start, limits, all_joint_names, sample_period)
     return result
 
@@ -393,7 +394,7 @@ def _end_brakes(trajectory, goal_start, index, limits):
     return parts
 
 
-def _check_duration(motion, start, time_scale, max_duration):
+def check_motion_duration(motion, start, time_scale, max_duration):
     """A motion (brakes included) that lasts longer than max_duration from `start` is too long,
     checked before its positions are sampled (NaN counts as too long)."""
     duration = motion.end - start
@@ -418,7 +419,7 @@ POSITION_ROUNDING = 1e-12
 
 SAMPLE_CHUNK = 1 << 16
 """Ticks sampled at once by the position check: its memory is bounded by this, not by the
-motion's duration (which `_check_duration` bounds, and with it the time)."""
+motion's duration (which `check_motion_duration` bounds, and with it the time)."""
 
 
 def _check_position_limits(motion, start, limits, names, sample_period):
@@ -449,28 +450,3 @@ def _check_position_limits(motion, start, limits, names, sample_period):
                                                      f"{ticks[i] - start:.3f} s ({q[i, k]:.6g} "
                                                      f"rad, limits {low[k]:.6g}..{high[k]:.6g} "
                                                      f"rad)")
-
-
-def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame, base_frame,
-                          limits, settings, sample_period):
-    """The Motion that carries out a Cartesian goal from time `start` (seconds): a straight line
-    cannot start from a moving arm without a velocity jump, so if the state of `motion` at
-    `start` moves, every joint first brakes to rest at max_acceleration, and the line starts
-    where they stopped. joint_index: the node's joints as indices into robot.joint_names;
-    poses: (xyz m, quaternion xyzw) in base_frame; settings: `cartesian.CartesianSettings`, whose
-    max_duration bounds the line and the brake together. Raises GoalRejected."""
-    from .cartesian import plan_cartesian_goal
-
-    q0, v0, _ = motion.sample(start)
-    joints = np.arange(len(q0))
-    parts, line_start, q_line = [], start, q0
-    if np.any(v0 != 0):
-        brake = stop(q0, v0, limits.acceleration)
-        parts.append(Part(start, joints, brake))
-        line_start, q_line = start + brake.duration, brake.knot_positions[-1]
-    line = plan_cartesian_goal(robot, joint_index, q_line, poses, times, frame, base_frame,
-                               limits, settings, sample_period)
-    parts.append(Part(line_start, joints, line))
-    result = Motion(q0, tuple(parts))
-    _check_duration(result, start, line.time_scale, settings.max_duration)
-    return result

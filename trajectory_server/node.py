@@ -45,12 +45,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint, MultiDOFJ
 
 from .interpolation import METHODS
 from .messages import duration_message, duration_seconds, stamp_ns, time_message
-from .cartesian import CartesianSettings, check_cartesian_goal
+from .cartesian import CartesianSettings, check_cartesian_goal, plan_cartesian_motion
 from .client import FINAL_EVENTS
 from .errors import GoalRejected
 from .limits import Limits
 from .motion import (JointGoal, Motion, Settings, brake_motion, check_joint_goal,
-                     plan_cartesian_motion, plan_joint_goal)
+                     plan_joint_goal)
 from .parameters import (CARTESIAN_NUMBERS, SIM_TIME_PROBLEM, TABLE, Context, ParameterError,
                          per_joint, refusal, robot_context, unknown)
 from .robot import load_robot

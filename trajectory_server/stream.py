@@ -1,8 +1,8 @@
 """A fixed-rate tick loop on absolute deadlines: no drift, missed ticks skipped and counted.
 
-The ROS node runs one in its own thread. An rclpy timer alone drifts on these machines (see
-ROS_WHEELS.md: overruns are dropped and only ~93-96 % of 1 kHz is delivered); here tick k is due at
-epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits the rest.
+The ROS node runs one in its own thread. An rclpy timer alone drifts on these machines (its
+overruns are dropped: bench/bench_stream.py measures ~93-96 % of 1 kHz delivered); here tick k
+is due at epoch + k/rate exactly, the thread sleeps to shortly before it and busy-waits the rest.
 (machine_watch runs one with nothing to do beside a node, for the demo and the benchmarks.)
 No ROS imports.
 """
