@@ -197,6 +197,58 @@ def midpoint_knots(positions, durations):
     return q, np.repeat(0.5 * durations, 2, axis=0)
 
 
+def fastest_from_state(distance, speed, v_max, acceleration):
+    """Seconds of the fastest move over distance d >= 0 (J,) rad that starts at speed u (J,)
+    rad/s toward the target (0 <= u <= v_max, u^2 <= 2 a d: it can stop in time) and ends at
+    rest, under |v| <= v_max and |a| <= acceleration a: the trapezoid (or triangle) from that
+    velocity, the reference of LSPB from a moving state.
+
+    Accelerate from u to the peak vp, cruise, brake: the speed-up and the brake cover
+    (vp^2 - u^2) / 2a + vp^2 / 2a, which is d at the triangle's peak sqrt(a d + u^2 / 2), so
+    vp = min(v_max, sqrt(a d + u^2 / 2)) and T = (vp - u) / a + vp / a + (d - (vp^2 - u^2 / 2)
+    / a) / vp, the last term the cruise (0 for the triangle). d = u = 0 takes 0 s, and so does
+    a joint without either limit (both inf).
+    """
+    d, u, a = distance, speed, acceleration
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # 0 / 0: d = u = 0
+        peak = np.minimum(v_max, np.sqrt(a * d + 0.5 * u * u))
+        # (d - (vp^2 - u^2 / 2) / a) / vp, without squares that overflow
+        cruise = np.maximum(d / peak - peak / a + 0.5 * (u / a) * (u / peak), 0.0)
+    return np.where((peak > 0) & (peak < np.inf), (2.0 * peak - u) / a + cruise, 0.0)
+
+
+def blends_from_state(positions, durations, acceleration, start_velocity):
+    """The move of `fastest_from_state` between two knots (2, J) lasting durations (1, J or 1) s,
+    at least its fastest: Blends (two knots) for `pieces`. Each joint leaves the first knot at
+    start_velocity v0 (J,) rad/s, toward the second (u = SGN(dq) v0 >= 0, u^2 <= 2 a |dq|),
+    blends to a cruise speed vc at |acceleration| a (J,), cruises, and brakes to rest at a.
+
+    vc for duration T and distance d: from the distance, blend (vc + u) |vc - u| / 2a, cruise
+    vc (T - |vc - u| / a - vc / a) and brake vc^2 / 2a,
+      vc >= u:  vc^2 - (a T + u) vc + a d + u^2 / 2 = 0, the smaller root, written
+                vc = (2 a d + u^2) / (a T + u + sqrt((a T + u)^2 - 4 a d - 2 u^2)),
+      vc < u:   vc = (d - u^2 / 2a) / (T - u / a) (a braking first blend),
+    which meet at vc = u, T = d / u + u / 2a. At the fastest T, vc is its peak (the root is
+    double for the triangle: the discriminant is 0 up to rounding, clamped). Longer T give a
+    slower cruise, down to vc -> 0: any T >= the fastest works, and every one is monotone.
+    """
+    dq = positions[1] - positions[0]
+    sign = np.sign(dq)
+    a, T = acceleration, durations[0]
+    d, u = np.abs(dq), sign * start_velocity
+    with np.errstate(invalid="ignore", divide="ignore"):  # u = 0: no braking branch
+        speeding = T <= d / u + u / (2.0 * a)
+        spread = a * T + u
+        root = np.sqrt(np.maximum(spread * spread - 4.0 * a * d - 2.0 * u * u, 0.0))
+        cruise = np.where(speeding, (2.0 * a * d + u * u) / (spread + root),
+                          (d - u * u / (2.0 * a)) / (T - u / a))
+        cruise = np.where(d > 0, cruise, 0.0)
+        first, last = np.abs(cruise - u) / a, cruise / a
+    return Blends(accelerations=np.stack([sign * np.sign(cruise - u), -sign]) * a,
+                  blend_times=np.stack([first, last]), velocities=(sign * cruise)[None],
+                  linear_times=np.maximum(T - first - last, 0.0)[None])
+
+
 def pieces(b, q0, v0):
     """The blends and linear parts in time order as pieces of constant acceleration, from q0 at
     v0 (J,): breaks (J, 2N) and coefficients (2N-1, J, 3) p_k, v_k, a_k / 2 of each piece k.
