@@ -126,6 +126,112 @@ def spline_via_velocities(positions, durations, v_start, v_end):
     return np.stack([solve(durations[:, j], rhs[:, j]) for j in range(positions.shape[1])], axis=1)
 
 
+def cubic_durations_from_state(distance, speed, v_max, a_max):
+    """The durations T (s) in which the cubic from speed u (J,) rad/s toward a target d > 0 (J,)
+    rad away (u >= 0) to rest there is monotone and keeps |v| <= v_max, |a| <= a_max: the
+    interval [lower, upper] (J,) each, empty (lower > upper) where there is none.
+
+    In x = t/T (the Hermite cubic, v1 = 0) the velocity is (1 - x)(u + c x) with c = 6d/T - 3u,
+    the acceleration (6d - 4uT)/T^2 at the start and -(6d - 2uT)/T^2 at the end (linear between):
+    * monotone iff u + c >= 0 at x -> 1: T <= 3d/u;
+    * velocity: its peak (c + u)^2 / 4c (for c > u; else u) grows with c, so |v| <= v_max iff
+      c <= 2 v_max - u + 2 sqrt(v_max (v_max - u)): T >= 3d / (v_max + u + sqrt(v_max (v_max - u)));
+    * the end's braking: a_max T^2 + 2uT - 6d >= 0, T >= 6d / (u + sqrt(u^2 + 6 a_max d)) (this
+      bounds the start's speed-up 6d - 4uT <= a_max T^2 too);
+    * the start's braking 4uT - 6d <= a_max T^2, where u^2 >= 1.5 a_max d, holds below the
+      smaller root, T <= 6d / (2u + sqrt(4u^2 - 6 a_max d)) (the larger one is beyond 3d/u).
+    At u = 0 the lower end is the rest-to-rest max(1.5 d/v_max, sqrt(6 d/a_max)); at
+    u^2 = 2 a_max d both ends meet at 2d/u (constant deceleration), and beyond there is none.
+    """
+    d, u, v, a = distance, speed, v_max, a_max
+    with np.errstate(invalid="ignore", divide="ignore"):  # u = 0: no upper end (inf)
+        lower = np.maximum(3.0 * d / (v + u + np.sqrt(v * (v - u))),
+                           6.0 * d / (u + np.sqrt(u * u + 6.0 * a * d)))
+        braking = 4.0 * u * u - 6.0 * a * d
+        upper = np.where(braking > 0, 6.0 * d / (2.0 * u + np.sqrt(braking)), 3.0 * d / u)
+    return lower, upper
+
+
+def quintic_fits_from_state(distance, speed, acceleration, v_max, a_max, duration):
+    """Whether the quintic from (speed u, acceleration w) toward a target d > 0 away (u >= 0) to
+    rest there (velocity and acceleration 0) in `duration` T is monotone and keeps |v| <= v_max,
+    |a| <= a_max: booleans, all arguments broadcast together. Exact, in closed form.
+
+    In x = t/T, with U = uT, W = wT^2, the unit form's velocity P'(x) (`hermite_segments`) has
+    the double root x = 1 of the rest end: P'(x) = (1 - x)^2 r(x), with
+      r(x) = U + (2U + W) x + (30d - 15U - 2.5W) x^2,
+    so it is monotone iff r >= 0 on [0, 1] (its ends and its vertex). P''(x) = (1 - x) s(x) with
+    s = (1 - x) r' - 2r, and P'''(x) = (1 - x) s' - s: the peaks of |P'| / T and |P''| / T^2 are
+    at x = 0 (u and w), x = 1 (0) and the roots of the quadratics s and P''' inside (0, 1).
+    (With w = 0 it is monotone iff T <= 2.5 d/u: r(1) = 30d - 12U - 1.5W >= 0.)
+    """
+    T = duration
+    U, W = speed * T, acceleration * (T * T)
+    r = (U, 2.0 * U + W, 30.0 * distance - 15.0 * U - 2.5 * W)
+    s = (W, 2.0 * r[2] - 3.0 * r[1], -4.0 * r[2])
+    jerk = (s[1] - s[0], 2.0 * (s[2] - s[1]), -3.0 * s[2])  # P''' in powers of x
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        vertex = -0.5 * r[1] / r[2]
+        dip = (r[2] > 0) & (vertex > 0) & (vertex < 1)
+        fits = (U >= 0) & (r[0] + r[1] + r[2] >= 0) & (
+            ~dip | (r[0] - 0.25 * r[1] * r[1] / r[2] >= 0))
+        speed_peak, acceleration_peak = np.abs(U), np.abs(W)
+        for x in _unit_quadratic_roots(*s):
+            speed_peak = np.fmax(speed_peak, np.abs((1 - x) ** 2 * _quadratic(r, x)))
+        for x in _unit_quadratic_roots(*jerk):
+            acceleration_peak = np.fmax(acceleration_peak, np.abs((1 - x) * _quadratic(s, x)))
+        return fits & (speed_peak <= v_max * T) & (acceleration_peak <= a_max * (T * T)) & (
+            np.abs(r[2]) + np.abs(s[1]) < np.inf)  # nothing overflowed
+
+
+def _quadratic(c, x):
+    """c[0] + c[1] x + c[2] x^2."""
+    return c[0] + x * (c[1] + x * c[2])
+
+
+def _unit_quadratic_roots(c0, c1, c2):
+    """The real roots of c0 + c1 x + c2 x^2 (arrays) inside (0, 1), NaN where there is none:
+    two arrays, by the cancellation-free q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0)) / 2, x = q / c2
+    and c0 / q (c2 = 0: the linear root -c0 / c1 alone)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = -0.5 * (c1 + np.copysign(np.sqrt(c1 * c1 - 4.0 * c2 * c0), c1))
+        roots = (q / c2, c0 / q)
+    return tuple(np.where((x > 0) & (x < 1), x, np.nan) for x in roots)
+
+
+def first_fitting(fits, lower, upper, points=256, refine=64, tolerance=1e-9):
+    """The smallest duration T in [lower, upper] (arrays of one shape, 0 < lower <= upper < inf)
+    with fits(T) true, to a relative `tolerance` (fits holds at the T returned), and whether
+    there is one: (T, found), arrays of that shape.
+
+    fits takes durations (K, ...) and answers for each. A geometric grid of `points` over
+    [lower, upper] finds the first that fits; then `refine` points between it and the one
+    before, again and again, narrow that down. A set that fits narrower than the grid's step (a
+    relative (upper / lower)^(1 / (points - 1)) - 1) can be missed: the answer is then a later
+    one, or none.
+    """
+    def first_of(grid, lo):
+        """The first of each column of grid (K, ...) that fits, and the one before it (lo where
+        the first fits)."""
+        ok = fits(grid)
+        first = ok.argmax(axis=0)[None]
+        before = np.take_along_axis(grid, np.maximum(first - 1, 0), axis=0)[0]
+        return (ok.any(axis=0), np.take_along_axis(grid, first, axis=0)[0],
+                np.where(first[0] > 0, before, lo))
+
+    shape = (-1,) + (1,) * np.ndim(lower)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        grid = lower * (upper / lower) ** np.linspace(0.0, 1.0, points).reshape(shape)
+    grid[0], grid[-1] = lower, upper
+    found, hi, lo = first_of(grid, lower)
+    steps = np.linspace(0.0, 1.0, refine + 1)[1:].reshape(shape)
+    while np.any(found & (hi - lo > tolerance * hi)):
+        sub = lo + (hi - lo) * steps
+        sub[-1] = hi  # fits: the first that fits is there or before
+        _, hi, lo = first_of(sub, lo)
+    return hi, found
+
+
 def derivative(coeffs):
     """Ascending coefficients (..., D+1) -> those of the derivative (..., D)."""
     return coeffs[..., 1:] * np.arange(1, coeffs.shape[-1])
@@ -146,6 +252,13 @@ def peak_abs(coeffs, h):
     return np.array([_peak_on_unit_interval(row) for row in b.T.tolist()]).reshape(shape)
 
 
+def lowest_on_interval(coeffs, h):
+    """Exact min p(t) on [0, h] of one polynomial, ascending coefficients (D+1,) in t, D <= 4:
+    at t = 0, t = h, or a real root of p' inside (in x = t/h, as `_peak_on_unit_interval`)."""
+    b = (np.asarray(coeffs, dtype=float) * float(h) ** np.arange(len(coeffs))).tolist()
+    return min([b[0], sum(b)] + _critical_values(b))
+
+
 _TURNS = tuple(k * 2.0 * math.pi / 3.0 for k in range(3))  # the trigonometric form's angles
 
 
@@ -153,14 +266,22 @@ def _peak_on_unit_interval(b):
     """max |p(x)| on [0, 1] of p(x) = sum_k b[k] x^k (a list): at x = 0, x = 1, or a real root
     of p' inside (`_real_roots`)."""
     peak = max(abs(b[0]), abs(sum(b)))
+    for value in _critical_values(b):
+        if abs(value) > peak:
+            peak = abs(value)
+    return peak
+
+
+def _critical_values(b):
+    """p(x) = sum_k b[k] x^k (a list) at the real roots of p' inside (0, 1), a list."""
+    values = []
     for x in _real_roots([k * b[k] for k in range(1, len(b))]):
         if 0.0 < x < 1.0:
             value = 0.0
             for coefficient in reversed(b):
                 value = value * x + coefficient
-            if abs(value) > peak:
-                peak = abs(value)
-    return peak
+            values.append(value)
+    return values
 
 
 def _real_roots(c):
