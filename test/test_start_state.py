@@ -22,7 +22,10 @@ def running_state(t):
 @pytest.mark.parametrize("timed", [True, False])
 def test_plan_continues_the_state_it_starts_from(method, phase, timed):
     q0, v0, a0 = running_state(phase)
-    goal = np.array([[q0[0] - 0.5, q0[1] + 0.4], [q0[0] + 0.3, q0[1] + 0.6]])
+    offsets = np.array([[-0.5, 0.4], [0.3, 0.6]])
+    if not timed:  # from the limits the first knot must lie ahead, with room to arrive
+        offsets = np.sign(v0) * [[0.8, 1.0], [0.3, 0.6]]  # monotonically (test_moving_starts)
+    goal = q0 + offsets
     knots = np.vstack([q0, goal])
     traj = plan(knots, [0, 1.5, 3.0] if timed else None, method=method, max_velocity=V_MAX,
                 max_acceleration=A_MAX, start_velocity=v0,
