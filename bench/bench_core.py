@@ -11,19 +11,30 @@ the limits), and sampling p, v and a at 100,000 times in no more time than Cubic
 evaluate p, v and a (ratio <= 1.0). Issue 12: jerk_limited plans 2 waypoints in no more than 2x
 ruckig's InputParameter and calculate of the same segment (one reused Ruckig, as plan keeps
 one); 100 waypoints are reported against ruckig's calculations of the same segments (the knot
-states plan chose), and sampling at 1 kHz against at_time at the same times.
+states plan chose), and sampling at 1 kHz against at_time at the same times. Issue 12 item 2:
+goals from a moving state, timed from the limits, against the fastest monotone profile of
+their family (`moving_starts`; --moving-states 0 skips it).
 """
 
 import argparse
 import os
 import platform
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import ruckig
 from scipy.interpolate import CubicSpline
 
 from timing import paired_medians
-from trajectory_server.interpolation import METHODS, plan
+from trajectory_server.interpolation import METHODS, TrajectoryError, plan, stop
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))
+# The references of the tests (closed-form trapezoid; the polynomials' shortest monotone
+# duration by scan and bisection on dense samples) and their seeded states.
+from test_moving_starts import (POLYNOMIALS, best_polynomial_duration, moving_state,
+                                trapezoid_time)
 
 JOINTS, KNOTS, SAMPLES = 7, 100, 100_000
 
@@ -36,6 +47,8 @@ def paired_us(function, reference, repeat):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=60)
+    parser.add_argument("--moving-states", type=int, default=40,
+                        help="seeded start states per method and joints (0: skip)")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     q = np.cumsum(rng.normal(scale=0.3, size=(KNOTS, JOINTS)), axis=0)   # radians
@@ -77,6 +90,8 @@ def main():
         cells.append(f"{min(builds[:3]):.0f}–{max(builds[:3]):.0f} / {builds[3]:.0f}")
         print(f"| {method} | " + " | ".join(cells) + " |")
     jerk_limited(q, rng, args.repeat)
+    if args.moving_states:
+        moving_starts(args.moving_states)
 
 
 def jerk_limited(q, rng, repeat):
@@ -112,6 +127,94 @@ def jerk_limited(q, rng, repeat):
         print(f"| {len(knots)} | {plan_us:.0f} | {ruckig_us:.0f} | {plan_us / ruckig_us:.2f} | "
               f"{sample_us:.0f} | {at_time_us:.0f} | {sample_us / at_time_us:.2f} | {len(t)} | "
               f"{both_us:.0f} | {both_us / reference_us:.2f} |")
+
+
+def moving_starts(states):
+    """Goals timed from the limits from a moving state toward the target (issue 12 item 2):
+    durations against the fastest monotone profile of the family from that state, and against
+    the trapezoid from it (the fastest of any motion within the limits; jerk_limited plans
+    with max_jerk = 500 max_acceleration and is the reference family), and how many plans pass
+    a target or reverse on 4001 samples. States whose family has no monotone profile are
+    counted apart: the plan should brake first (start_state), and then takes the brake
+    (`stop`) and the plan from rest where it stops, which the last but one column compares to
+    the trapezoid; a plan there is counted in "overshoot or reversal" if it has one. Plan times
+    are the fastest of 5 calls."""
+    print(f"\nMoving starts: {states} seeded states toward the target per row (test_moving_starts"
+          f".moving_state), times from the limits; ratios of the duration (synchronize=False: "
+          f"each joint's arrival) to the family's fastest monotone one and to the trapezoid "
+          f"from the state.\n")
+    header = ("method", "joints", "sync", "no monotone profile", "braked first",
+              "ratio median", "ratio worst", "to trapezoid median", "overshoot or reversal",
+              "braked: brake + plan to trapezoid", "plan us median")
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for method in ("lspb",) + tuple(POLYNOMIALS) + ("jerk_limited",):
+        for joints, synchronize in ((1, True), (7, True), (7, False)):
+            row = _moving_row(method, joints, synchronize, states)
+            print(f"| {method} | {joints} | {'yes' if synchronize else 'no'} | "
+                  + " | ".join(row) + " |")
+
+
+def _moving_row(method, joints, synchronize, states):
+    """One row of `moving_starts`: its cells as text."""
+    none = bad = 0
+    ratios, to_trapezoid, micros, braked = [], [], [], []
+    for seed in range(states):
+        knots, v_max, a_max, v0, a0 = moving_state(np.random.default_rng(seed), joints, method)
+        sign = np.sign(knots[1] - knots[0])
+        d, u, w = np.abs(knots[1] - knots[0]), sign * v0, sign * a0
+        trapezoid = np.array([trapezoid_time(*x) for x in zip(d, u, v_max, a_max)])
+        groups = [np.arange(joints)] if synchronize else [[k] for k in range(joints)]
+        best = trapezoid.copy() if method == "lspb" else np.full(joints, np.nan)
+        for g in groups:
+            if synchronize:
+                trapezoid[g] = trapezoid[g].max()
+            if method in POLYNOMIALS:
+                best[g] = best_polynomial_duration(POLYNOMIALS[method], d[g], u[g], w[g],
+                                                   v_max[g], a_max[g])
+            elif method == "lspb":
+                best[g] = best[g].max()
+        none += np.isnan(best).any() and method != "jerk_limited"
+        extra = {"max_jerk": 500 * a_max} if method == "jerk_limited" else {}
+        limits = dict(method=method, max_velocity=v_max, max_acceleration=a_max,
+                      synchronize=synchronize, **extra)
+
+        def planned():
+            return plan(knots, None, start_velocity=v0, **limits,
+                        start_acceleration=a0 if method in ("quintic", "jerk_limited") else None)
+
+        try:
+            traj = planned()
+        except TrajectoryError as error:
+            if error.reason == "start_state":  # as motion.plan_joint_goal: brake, then plan
+                brake = stop(knots[0], v0, a_max)
+                rest = plan(np.stack([brake.knot_positions[-1], knots[1]]), None, **limits)
+                braked.append((brake.duration + rest.duration) / trapezoid.max())
+            continue
+        micros.append(_fastest_us(planned))
+        t = np.linspace(0.0, traj.duration, 4001)
+        q, qd, _ = traj.sample(t)
+        bad += bool(np.any(sign * qd < -1e-9 * v_max) or np.any(sign * (q - knots[1]) > 1e-9))
+        arrival = traj.knot_times[-1] if not synchronize else np.full(joints, traj.duration)
+        to_trapezoid.append((arrival / trapezoid).max())
+        if not np.isnan(best).any() and method != "jerk_limited":
+            ratios.append((arrival / best).max())
+    def median(values, form="{:.2f}"):
+        return form.format(np.median(values)) if values else "-"
+
+    return [str(none) if method != "jerk_limited" else "-", str(len(braked)), median(ratios),
+            f"{max(ratios):.2f}" if ratios else "-", median(to_trapezoid), str(bad),
+            median(braked), median(micros, "{:.0f}")]
+
+
+def _fastest_us(function, calls=5):
+    """The fastest of a few calls, in us (the plan after the reference's work, warm)."""
+    fastest = np.inf
+    for _ in range(calls):
+        start = time.perf_counter()
+        function()
+        fastest = min(fastest, time.perf_counter() - start)
+    return fastest * 1e6
 
 
 def _ruckig_segments(traj, limits):
