@@ -331,7 +331,8 @@ def test_several_waypoints_from_a_moving_start(method):
         t = np.linspace(0.0, traj.duration, SAMPLES)
         q, qd, qdd = traj.sample(t)
         np.testing.assert_allclose(qd[0], v0, atol=1e-12)
-        assert np.all(np.abs(qd) <= v_max * (1 + 1e-9)) and np.all(np.abs(qdd) <= a_max * (1 + 1e-9))
+        assert np.all(np.abs(qd) <= v_max * (1 + 1e-9))
+        assert np.all(np.abs(qdd) <= a_max * (1 + 1e-9))
         np.testing.assert_allclose(q[-1], knots[-1], atol=1e-9)
         sign = np.sign(knots[1] - knots[0])
         for k in range(3):
