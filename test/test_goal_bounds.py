@@ -144,6 +144,19 @@ def test_a_last_point_after_max_duration_is_too_long():
     plan_joint_goal(goal, NAMES, at_rest(), 0.0, LIMITS, Settings(max_duration=601.0), TICK)
 
 
+def test_a_step_of_one_nanosecond_is_planned_and_less_is_not():
+    """At 599 s, sec + nanosec * 1e-9 puts a 1 ns step at 0.99999e-9 s: it is the field's
+    resolution, planned; 0.4 ns is no message's step."""
+    for step, planned in ((1e-9, True), (0.4e-9, False)):
+        goal = JointGoal(NAMES[:1], [[HOME[0] + 0.1], [HOME[0] + 0.1]], [599.0, 599.0 + step])
+        if planned:
+            plan_joint_goal(goal, NAMES, at_rest(), 0.0, LIMITS, Settings(), 0.01)
+        else:
+            error = rejected(plan_joint_goal, goal, NAMES, at_rest(), 0.0, LIMITS, Settings(),
+                             0.01)
+            assert error.reason == "time_not_increasing" and "points[1]" in error.detail
+
+
 @pytest.mark.parametrize("timed", [True, False])
 def test_a_plan_longer_than_max_duration_is_refused_before_it_is_sampled(timed):
     """0.1 rad under an acceleration limit of 1e-300 rad/s^2: the plan lasts at least

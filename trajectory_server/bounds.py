@@ -6,9 +6,11 @@ import numpy as np
 from .errors import GoalRejected
 
 
-MIN_TIME_STEP = 1e-9
-"""s: the shortest step between given times (and from 0 to the first), the resolution of
-time_from_start. Shorter ones would put 1 / step^2 beyond floating point."""
+MIN_TIME_STEP = 0.5e-9
+"""s: the shortest step between given times (and from 0 to the first): half the resolution of
+time_from_start (1 ns), so that a step of 1 ns survives the rounding of sec + nanosec * 1e-9
+(1e-13 s at 600 s). Shorter steps are no message's, and 1 / step^2 would leave floating
+point."""
 
 
 def check_times(times, max_duration, field="points[{}].time_from_start"):
