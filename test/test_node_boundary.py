@@ -223,3 +223,27 @@ def test_the_executor_answers_while_a_long_goal_is_planned(harness):
     assert h.client.final_status(tag, 60)["event"] == "canceled", h.client.events(tag)
     h.spin(1.5)
     assert sum(s["event"] == "state" for s in h.client.statuses) > states_before
+
+
+def test_goals_wait_for_the_measured_state(ros):
+    """With robot feedback on and no measured state yet, the node sends no setpoint and
+    refuses goals with no_state (and stays up)."""
+    from conftest import start_server, stop_server
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from trajectory_server.client import GoalClient
+    server = start_server("nostate", joint_states_topic="/nobody_publishes_this")
+    node = ros.create_node(f"nostate_client_{id(server)}")
+    try:
+        client = GoalClient(node, "/nostate")
+        assert client.wait_for_server(30)
+        goal = JointTrajectory(joint_names=[J1], points=[JointTrajectoryPoint(
+            positions=[0.1], time_from_start=duration_message(1.0))])
+        _, final = client.send(goal, 15)
+        assert final is not None and final["event"] == "rejected", final
+        assert final["reason"] == "no_state" and "/nobody_publishes_this" in final["detail"]
+        assert server.poll() is None
+    finally:
+        node.destroy_node()
+        output = stop_server(server)
+    assert "Traceback" not in output, output

@@ -386,11 +386,8 @@ class TrajectoryServer(Node):
         has arrived (robot feedback)."""
         t = self._seconds(t_ns)
         with self._lock:
-            if self._motion is None:
-                return None
-            earlier = [p for p in self._pending if p.start <= t]
-            motion = earlier[-1].motion if earlier else self._motion
-        return motion.sample(t)
+            motion = self._motion_at(t)
+        return None if motion is None else motion.sample(t)
 
     def actual_state(self, desired):
         """The measured (q, qd, qdd) where known (robot feedback), the setpoint `desired`
@@ -530,8 +527,13 @@ class TrajectoryServer(Node):
         its time in seconds, and the motion the stream will be running then. Under the lock."""
         k = max(self._last_tick + 1, self._loop.index_at_or_after(t_ns))
         start = self._seconds(self._loop.deadline_ns(k))
-        earlier = [p for p in self._pending if p.start <= start]
-        return k, start, earlier[-1].motion if earlier else self._motion
+        return k, start, self._motion_at(start)
+
+    def _motion_at(self, t):
+        """The motion the stream runs at t (seconds): the last pending one that has started by
+        then, else the current one (None before a measured state). Under the lock."""
+        earlier = [p for p in self._pending if p.start <= t]
+        return earlier[-1].motion if earlier else self._motion
 
     def _build(self, request, goal, start, base):
         """The Motion that carries out `goal` (a JointGoal, a CartesianGoal, or None: brake to
@@ -577,8 +579,8 @@ class TrajectoryServer(Node):
                               self.get_parameter("allow_partial_joints_goal").value)
         with self._work_ready:
             if self._motion is None:
-                self._mark_final(info, "rejected", ERROR, self._no_state, reason="no_state",
-                                 detail=self._no_state)
+                self._mark_final(info, "rejected", ERROR, self.no_state, reason="no_state",
+                                 detail=self.no_state)
                 self._events_ready.trigger()
                 return info
             self._work.append(request)
@@ -620,9 +622,7 @@ class TrajectoryServer(Node):
                                      goal.frame or request.tip_frame, goal.base_frame,
                                      request.cartesian)
         except GoalRejected as rejection:
-            with self._lock:
-                self._mark_final(request.info, "rejected", ERROR, rejection.detail,
-                                 reason=rejection.reason, detail=rejection.detail)
+            self._reject(request.info, rejection)
             return
         with self._lock:
             self._mark_final(request.info, "preempted", WARN,
@@ -643,20 +643,21 @@ class TrajectoryServer(Node):
                 self._reject_past(request.stamp_ns, goal.times)
             pending = self._install(request, goal, request.stamp_ns)
         except GoalRejected as rejection:
-            with self._lock:
-                self._mark_final(info, "rejected", ERROR, rejection.detail,
-                                 reason=rejection.reason, detail=rejection.detail)
+            self._reject(info, rejection)
             return
         except Exception as error:  # a fault of ours: answer, say so, keep the node running
-            detail = f"{type(error).__name__}: {error}"
-            with self._lock:
-                self._mark_final(info, "rejected", ERROR, f"internal error: {detail}",
-                                 reason="internal", detail=detail)
+            self._reject(info, GoalRejected("internal", f"{type(error).__name__}: {error}"))
             return
         if pending is not None:
             plan = self._plan_message(pending)
             with self._lock:
                 self._events.append(("plan", plan))
+
+    def _reject(self, info, rejection):
+        """Mark a goal rejected with the rejection's reason and detail."""
+        with self._lock:
+            self._mark_final(info, "rejected", ERROR, rejection.detail, reason=rejection.reason,
+                             detail=rejection.detail)
 
     def _resolved(self, request, goal):
         """`request` with interpolator `auto` resolved for `goal` (JTC's rule: linear for
