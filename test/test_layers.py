@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-CORE = ["interpolation", "polynomial", "lspb", "jerk", "motion", "stream", "errors", "limits",
-        "bounds",
-        "parameters"]
+CORE = ["interpolation", "plan_input", "plan_durations", "plan_fit", "plan_candidates",
+        "trajectory", "polynomial", "lspb", "jerk", "motion", "stream", "errors", "limits",
+        "bounds", "parameters"]
 FORBIDDEN = ("rclpy", "rosidl", "rcl_interfaces", "builtin_interfaces", "pinocchio", "eigenpy",
              "mcap", "matplotlib")
 

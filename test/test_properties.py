@@ -236,7 +236,8 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
     """The bounded fast path (exact roots only where a bound can reach the maximum) agrees with
     solving every segment, including segments whose peaks lie just over and just under each
     other's, at the ends or inside; where the limits hold it may give a bound that holds too."""
-    from trajectory_server.interpolation import _LIMIT_TOLERANCE, _peak_ratio
+    from trajectory_server.limits import LIMIT_TOLERANCE
+    from trajectory_server.plan_candidates import _peak_ratio
     from trajectory_server.polynomial import derivative, peak_abs, peak_bounds
     rng = np.random.default_rng(seed)
     velocity = rng.normal(size=(30, 4, degree + 1)) * rng.uniform(0.1, 10, size=(1, 4, 1))
@@ -259,9 +260,9 @@ def test_peak_ratio_is_the_exact_maximum_where_the_limits_are_exceeded(degree, s
         expected = np.full(4, brute.max()) if synchronize else brute
         bounds = (peak_bounds(velocity, h), peak_bounds(acceleration, h))
         ratio = _peak_ratio(bounds, v_max, a_max, synchronize)
-        over = expected > 1 + _LIMIT_TOLERANCE
+        over = expected > 1 + LIMIT_TOLERANCE
         np.testing.assert_allclose(ratio[over], expected[over], rtol=1e-14)
-        assert np.all(ratio[~over] <= 1 + _LIMIT_TOLERANCE)
+        assert np.all(ratio[~over] <= 1 + LIMIT_TOLERANCE)
         assert np.all(ratio >= expected * (1 - 1e-12))
 
 
@@ -270,7 +271,7 @@ def test_peak_ratio_solves_past_a_loose_top_bound_while_another_joint_holds(sync
     """Joint 0's segment with the largest upper bound, 4 x^2 (1 - x) (bound 0.625, peak 16/27 at
     x = 2/3), is not the one with the largest peak, 0.61 x (0.61 at x = 1); joint 1 holds its
     limit. The ratio is 0.61 / 0.5 all the same."""
-    from trajectory_server.interpolation import _peak_ratio
+    from trajectory_server.plan_candidates import _peak_ratio
     from trajectory_server.polynomial import derivative, peak_bounds
     velocity = np.zeros((2, 2, 4))  # (segments, joints, cubic coefficients), h = 1 s
     velocity[0, 0, 2:] = 4.0, -4.0

@@ -18,12 +18,14 @@ import numpy as np
 import ruckig
 
 from .errors import TrajectoryError
-from .interpolation import MIN_SEGMENT_DURATION, Trajectory, _limit, _start_value
+from .limits import LIMIT_TOLERANCE
+from .plan_durations import MIN_SEGMENT_DURATION
+from .plan_input import limit, start_value
+from .trajectory import Trajectory
 from .polynomial import PiecewisePolynomial, heuristic_via_velocities
 
 MAX_SEGMENT_DURATION = 7.6e3
 """Seconds: ruckig refuses a longer trajectory (its Result::ErrorTrajectoryDuration)."""
-_LIMIT_TOLERANCE = 1e-12  # relative, as for the other methods
 _PIECES = 9  # per segment and joint: the brake's 2 phases, then ruckig's 7
 _PLANNERS = {}  # joints -> ruckig.Ruckig. Calls hold the GIL (the binding releases none), so one
 # instance serves every thread; its construction costs as much as a calculation.
@@ -94,10 +96,10 @@ def plan(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_velocities, v_
 
 def _check_finite_limits(v_max, a_max, j_max):
     """Each limit finite (positive they are already), or TrajectoryError "missing_limit"."""
-    for field, limit in (("max_velocity", v_max), ("max_acceleration", a_max),
-                         ("max_jerk", j_max)):
-        if not limit.max() < np.inf:  # NaN was refused already
-            k = int(np.argmax(~(limit < np.inf)))
+    for field, values in (("max_velocity", v_max), ("max_acceleration", a_max),
+                          ("max_jerk", j_max)):
+        if not values.max() < np.inf:  # NaN was refused already
+            k = int(np.argmax(~(values < np.inf)))
             raise TrajectoryError(f"{field}: joint {k}: jerk_limited needs finite max_velocity "
                                   f"(rad/s), max_acceleration (rad/s^2) and max_jerk (rad/s^3)",
                                   reason="missing_limit", field=field, joint=k)
@@ -110,12 +112,12 @@ def brake(position, velocity, acceleration, max_acceleration, max_jerk):
     the jerk-limited cancel brake. Acceleration stays continuous. From a state whose velocity
     must grow before it can fall (v a > 0), |v| first rises by a^2 / (2 max_jerk): no jerk
     within the limit avoids that. A JerkLimitedTrajectory with method "stop"."""
-    q0 = _start_value(position, np.size(position), "position")
+    q0 = start_value(position, np.size(position), "position")
     joints = len(q0)
-    v0 = _start_value(velocity, joints, "velocity")
-    a0 = _start_value(acceleration, joints, "acceleration")
-    a_max = _limit(max_acceleration, joints, "max_acceleration")
-    j_max = _limit(max_jerk, joints, "max_jerk")
+    v0 = start_value(velocity, joints, "velocity")
+    a0 = start_value(acceleration, joints, "acceleration")
+    a_max = limit(max_acceleration, joints, "max_acceleration")
+    j_max = limit(max_jerk, joints, "max_jerk")
     planner = _Planner(joints, np.ones(joints), a_max, j_max, False, "scale", False)  # v: unused
     planner.input.control_interface = ruckig.ControlInterface.Velocity
     segment = planner.segment(0, [q0.tolist(), v0.tolist(), a0.tolist()],
@@ -273,7 +275,7 @@ class _Planner:
         if inp.synchronization == ruckig.Synchronization.No:
             return _unsynchronized(trajectory.profiles[0], trajectory.independent_min_durations,
                                    braked, last)
-        if minimum is not None and duration > minimum * (1 + _LIMIT_TOLERANCE):
+        if minimum is not None and duration > minimum * (1 + LIMIT_TOLERANCE):
             if self.on_limit == "reject":
                 self._raise_too_short(i, trajectory, minimum)
             if not self.synchronize:
@@ -286,7 +288,7 @@ class _Planner:
         take their own shortest time (a Time-synchronized calculation of the first, and of
         all, unsynchronized, for the others)."""
         inp = self.input
-        slow = [d > minimum * (1 + _LIMIT_TOLERANCE)
+        slow = [d > minimum * (1 + LIMIT_TOLERANCE)
                 for d in trajectory.independent_min_durations]
         inp.minimum_duration = None
         inp.synchronization = ruckig.Synchronization.No
@@ -372,7 +374,7 @@ def _check_states(v, a, v_max, a_max, j_max):
     acceleration a, the velocity reaches v + a|a| / (2 j_max) before a can return to 0 (and came
     from v - a|a| / (2 j_max) arriving). The start (knot 0): TrajectoryError "start_state";
     others "velocity_limit" or "acceleration_limit"."""
-    tolerance = 1 + _LIMIT_TOLERANCE
+    tolerance = 1 + LIMIT_TOLERANCE
     drift = a * np.abs(a) / (2.0 * j_max)
     reach = np.maximum(np.abs(v + drift), np.abs(v - drift))
     reach[0] = np.abs(v[0] + drift[0])   # the start only leaves,

@@ -4,6 +4,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+LIMIT_TOLERANCE = 1e-12
+"""Relative: a peak within limit * (1 + LIMIT_TOLERANCE) keeps the limit (floating point)."""
+
 
 @dataclass(frozen=True)
 class Limits:

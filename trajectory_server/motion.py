@@ -14,6 +14,7 @@ import numpy as np
 from .bounds import check_bounds, check_times
 from .errors import GoalRejected, TrajectoryError
 from .interpolation import plan, stop
+from .limits import LIMIT_TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -350,7 +351,7 @@ def _check_knot_limits(velocities, accelerations, used, duration, index, names, 
         with np.errstate(over="ignore"):  # 1e308 / 1e-3: inf, above any limit
             ratio = np.abs(rows[used:]) / limit
         i, k = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-        if not ratio[i, k] > 1 + _KNOT_LIMIT_TOLERANCE:
+        if not ratio[i, k] > 1 + LIMIT_TOLERANCE:
             continue
         value = rows[used + i, k]
         if settings.on_limit == "reject":
@@ -358,7 +359,7 @@ def _check_knot_limits(velocities, accelerations, used, duration, index, names, 
                                                 f"{names[index[k]]}): {value:.6g} {unit} is above "
                                                 f"max_{kind} {limit[k]:.6g} {unit} "
                                                 f"(on_limit='reject')")
-        stretch = (ratio[i, k] / (1 + _KNOT_LIMIT_TOLERANCE)) ** (1 / power)
+        stretch = (ratio[i, k] / (1 + LIMIT_TOLERANCE)) ** (1 / power)
         if worst is None or stretch > worst[0]:
             worst = (stretch, field_name, used + i, k, value, limit[k], unit, kind)
     if worst is not None and not duration * worst[0] <= settings.max_duration:
@@ -368,10 +369,6 @@ def _check_knot_limits(velocities, accelerations, used, duration, index, names, 
                                        f"to fit max_{kind} {limit:.6g} {unit}, so the goal "
                                        f"would last {duration * stretch:.6g} s, more than "
                                        f"max_duration {settings.max_duration:g} s")
-
-
-_KNOT_LIMIT_TOLERANCE = 1e-12
-"""Relative: a knot value this far above its limit still fits (the planner's tolerance)."""
 
 
 def _end_brakes(trajectory, goal_start, index, limits):

@@ -81,11 +81,6 @@ def time_coefficients(unit, h, v0=None, acc0=None):
     return planes.transpose(1, 2, 0)  # a view: the planes stay contiguous
 
 
-def _planes(coeffs):
-    """(D+1, ...) view of coefficients (..., D+1): one plane per power."""
-    return coeffs.transpose((coeffs.ndim - 1,) + tuple(range(coeffs.ndim - 1)))
-
-
 def heuristic_via_velocities(positions, durations):
     """The lecture's automatic via velocities: join the knots by straight lines; where the slope
     changes sign (or either slope is 0) the via velocity is 0, else the mean of the two slopes.
@@ -242,8 +237,9 @@ def peak_abs(coeffs, h):
     (..., D+1), h broadcastable to (...): (...), one polynomial at a time in floats.
 
     The peak is at an end or where p' = 0 inside, found in x = t/h on [0, 1] (coefficients
-    c_k h^k) by `_peak_on_unit_interval`. The exact solver behind every peak; `peak_bounds` and
-    `largest_peaks` pick the few segments that need it.
+    c_k h^k) by `_peak_on_unit_interval`, the exact solver behind every peak. The planner does
+    not call this: `derivative_bounds` and `largest_peaks` pick the few segments that need that
+    solver. It is the tests' reference, a segment at a time.
     """
     shape = coeffs.shape[:-1]
     if coeffs.shape[-1] == 0:  # the derivative of a constant
