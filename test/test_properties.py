@@ -73,6 +73,21 @@ def test_lspb_is_c1():
     assert np.abs(before[1] - after[1]).max() < 1e-3
 
 
+def test_lspb_without_an_acceleration_plans_a_joint_that_never_moves():
+    """Neither blend_acceleration nor max_acceleration: each joint blends at 1.5x the smallest
+    acceleration that fits its blends; for a joint that never moves any acceleration fits, and
+    the search for the smallest ended in an endless loop once halving hit the smallest float."""
+    q = np.array([[0.3, 0.0], [0.3, 0.7], [0.3, 0.07]])
+    times = [0.0, 0.1, 0.4]
+    traj = plan(q, times, method="lspb")
+    t = np.linspace(0.0, 0.4, 401)
+    position, velocity, acceleration = traj.sample(t)
+    assert traj.time_scale == 1.0 and traj.duration == 0.4
+    assert np.all(position[:, 0] == 0.3) and np.all(velocity[:, 0] == 0.0)
+    assert np.all(acceleration[:, 0] == 0.0)
+    assert np.all(np.isfinite(position)) and traj.sample(0.4)[0][0, 1] == pytest.approx(0.07)
+
+
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("synchronize", [True, False])
 def test_sample_agrees_with_finite_differences(method, synchronize):

@@ -106,3 +106,22 @@ def test_a_motion_moved_in_time_is_the_same_motion_later():
     for t in np.linspace(1.0, 6.0, 101):
         for before, after in zip(motion.sample(t), moved.sample(t + 0.75)):
             np.testing.assert_allclose(after, before, atol=1e-12)
+
+
+def test_an_lspb_blend_that_does_not_fit_from_a_moving_start_names_the_acceleration_that_does():
+    """The rejection's minimum acceleration is searched from the same start velocity as the
+    plan's blends (it used to be searched from rest, where every acceleration fits, and the
+    search halved forever)."""
+    q, times, v0 = [[0.4777], [0.7180]], [0.0, 1.5639], [0.7842]
+    common = dict(method="lspb", max_acceleration=10.0, start_velocity=v0, on_limit="reject")
+    with pytest.raises(TrajectoryError) as error:
+        plan(q, times, blend_acceleration=1.5, **common)
+    assert error.value.reason == "infeasible_blend" and error.value.joint == 0
+    needed = error.value.limit
+    assert 1.5 < needed < 10.0
+    traj = plan(q, times, blend_acceleration=needed * (1 + 1e-8), **common)
+    position, velocity, _ = traj.sample([0.0, 1.5639])
+    assert position[:, 0] == pytest.approx([0.4777, 0.7180], abs=1e-12)
+    assert velocity[:, 0] == pytest.approx([0.7842, 0.0], abs=1e-12)
+    with pytest.raises(TrajectoryError, match="blend"):
+        plan(q, times, blend_acceleration=needed * (1 - 1e-6), **common)

@@ -126,14 +126,16 @@ def problems(b, durations, must_contain=None):
     return stretch_needed(b, durations, must_contain) > 1.0 + 1e-12
 
 
-def minimum_acceleration(positions, durations, joint, must_contain=None):
-    """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits;
-    inf where none that the blend formulas can compute does (a^2 overflows for a move of 1e300
-    rad): the doubling stops there."""
+def minimum_acceleration(positions, durations, joint, must_contain=None, start_velocity=None):
+    """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits,
+    its first blend leaving from start_velocity (J,) if given (as in `blends`); inf where none
+    that the blend formulas can compute does (a^2 overflows for a move of 1e300 rad): the
+    doubling stops there."""
     q, td = positions[:, [joint]], durations[:, [joint]]
+    v0 = None if start_velocity is None else start_velocity[[joint]]
 
     def fits(a):
-        return not problems(blends(q, td, a), td, must_contain).any()
+        return not problems(blends(q, td, a, v0), td, must_contain).any()
 
     hi = 1.0
     while hi < np.inf and not fits(hi):
@@ -141,19 +143,22 @@ def minimum_acceleration(positions, durations, joint, must_contain=None):
     lo = 0.0
     while hi - lo > 1e-9 * hi:
         mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:  # no float between them (a joint that never moves fits any a)
+            break
         lo, hi = (lo, mid) if fits(mid) else (mid, hi)
     return hi
 
 
-def raise_if_infeasible(b, positions, durations, acceleration, must_contain=None):
+def raise_if_infeasible(b, positions, durations, acceleration, must_contain=None,
+                        start_velocity=None):
     """Raise TrajectoryError naming the first segment and joint whose blends do not fit, and the
-    minimum acceleration that would make them fit."""
+    minimum acceleration that would make them fit (from start_velocity (J,), as b was made)."""
     bad = problems(b, durations, must_contain)
     if not bad.any():
         return
     segment, joint = (int(i) for i in np.argwhere(bad)[0])
     a = float(np.broadcast_to(acceleration, positions.shape[1:])[joint])
-    needed = minimum_acceleration(positions, durations, joint, must_contain)
+    needed = minimum_acceleration(positions, durations, joint, must_contain, start_velocity)
     first_or_last = segment in (0, len(durations) - 1) and np.isnan(
         b.blend_times[segment if segment == 0 else segment + 1, joint])
     what = "the end blend is impossible (t_d^2 < 2|dq|/|a|)" if first_or_last else \

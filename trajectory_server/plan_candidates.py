@@ -154,7 +154,7 @@ class LSPBBuilder:
         blend = self.blend
         if not np.isfinite(blend).all():  # neither blend_acceleration nor max_acceleration
             blend = np.where(np.isfinite(blend), blend, [
-                DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain)
+                DEFAULT_BLEND_FACTOR * lspb.minimum_acceleration(q, h, k, must_contain, v0)
                 for k in range(q.shape[1])])
         b = lspb.blends_from_state(q, h, blend, v0) if self.from_state else \
             lspb.blends(q, h, blend, v0)
@@ -196,7 +196,8 @@ class LSPBCandidate:
 
     def raise_if_infeasible(self):
         """TrajectoryError naming the blend that does not fit (`lspb.raise_if_infeasible`)."""
-        lspb.raise_if_infeasible(self._b, self._q, self._h, self._blend, self._must_contain)
+        lspb.raise_if_infeasible(self._b, self._q, self._h, self._blend, self._must_contain,
+                                 self._v0)
 
     def polynomial(self):
         """The PiecewisePolynomial of the chosen candidate."""
