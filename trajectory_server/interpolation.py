@@ -30,7 +30,7 @@ Timing
   moves lasts MIN_SEGMENT_DURATION.
 * ``times=None`` from a moving start (``start_velocity``/``start_acceleration``): the first
   segment lasts the shortest time in which the method's profile from that state to rest at the
-  first knot keeps the limits and neither reverses nor passes the knot (`_durations_from_state`:
+  first knot keeps the limits and neither reverses nor passes the knot (`plan_durations`:
   LSPB the trapezoid from v0, cubic and spline T <= 3 d/v0 and the limits in closed form,
   quintic by an exact search); a state that must reverse or overshoot raises "start_state"
   (brake first). Plans from rest are unchanged.
@@ -76,11 +76,11 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     rows, the interior rows must be 0). Without them the ends are at rest and the via velocities
     are the lecture's heuristic ("heuristic") or 0 ("zero"). accelerations (N, J): knot
     accelerations (quintic, jerk_limited; otherwise 0). blend_acceleration: LSPB |acceleration|
-    (J,) or scalar, default max_acceleration, else DEFAULT_BLEND_FACTOR times the smallest that
-    fits. pass_through: LSPB pseudo via points so that every waypoint is reached exactly at its
-    own time. max_velocity, max_acceleration: (J,) or scalar limits, None or inf for unlimited.
-    on_limit: "scale" or "reject" (given times only). synchronize: all joints start and stop
-    together. See the module docstring for the timing.
+    (J,) or scalar, default max_acceleration, else 1.5 times the smallest that fits
+    (plan_candidates.DEFAULT_BLEND_FACTOR). pass_through: LSPB pseudo via points so that every
+    waypoint is reached exactly at its own time. max_velocity, max_acceleration: (J,) or scalar
+    limits, None or inf for unlimited. on_limit: "scale" or "reject" (given times only).
+    synchronize: all joints start and stop together. See the module docstring for the timing.
     start_velocity (J,) rad/s, start_acceleration (J,) rad/s^2: the state the first knot is left
     in, e.g. that of a running trajectory being replaced. They replace velocities[0] and
     accelerations[0], and being physical they are not scaled by a stretch of time. Velocity:
