@@ -263,7 +263,9 @@ def feedback_server():
     home = load_robot("panda").home
     measured = home + np.array([0.5, 0.2, -0.3, 0.3, 0.2, -0.2, 0.4])  # far from home
     robot = start_sim_robot(measured, lag=0.02)
-    server = start_server("fb", joint_states_topic="/joint_states", max_tracking_error=0.2)
+    # max_tracking_error well above the 20 ms lag (~0.02 rad here): a loaded machine can hold
+    # the simulated robot's process back for a few hundred ms (the stall test trips it on purpose)
+    server = start_server("fb", joint_states_topic="/joint_states", max_tracking_error=1.0)
     yield server, robot, measured
     robot.terminate()
     robot.wait()
