@@ -175,6 +175,21 @@ def test_with_zero_via_velocities_each_segment_is_the_rest_to_rest_optimum():
     np.testing.assert_allclose(qdd, 0.0, atol=1e-12)
 
 
+@pytest.mark.parametrize("n", [2, 4])
+@pytest.mark.parametrize("synchronize", [True, False])
+def test_knots_at_rest_plan_as_with_their_zero_states_given(n, synchronize):
+    """At rest at every knot (2 knots, or via velocities 0), plan takes the states as rows of 0
+    without arrays of them: the same plan, bit for bit, as with those zeros given."""
+    _, q, limits = knots_and_limits(n, n=n)
+    zeros = np.zeros(q.shape)
+    at_rest = jerk_plan(q, via_velocities="zero", synchronize=synchronize, **limits)
+    given = jerk_plan(q, velocities=zeros, accelerations=zeros, synchronize=synchronize,
+                      **limits)
+    np.testing.assert_array_equal(at_rest.knot_times, given.knot_times)
+    t = np.linspace(-0.1, given.duration + 0.1, 301)
+    np.testing.assert_array_equal(np.stack(at_rest.sample(t)), np.stack(given.sample(t)))
+
+
 def rest_to_rest_reference(d, v, a, j):
     """The closed forms of CASES, picked by which limits the profile reaches."""
     if v <= a * a / j:  # a is never reached before v

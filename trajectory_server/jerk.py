@@ -12,6 +12,7 @@ segment at a time (its offline waypoint support is the pro edition's): several k
 calculation per segment, each from where the previous one ended as planned.
 """
 
+import math
 from functools import cached_property
 
 import numpy as np
@@ -27,6 +28,7 @@ from .polynomial import PiecewisePolynomial, heuristic_via_velocities
 MAX_SEGMENT_DURATION = 7.6e3
 """Seconds: ruckig refuses a longer trajectory (its Result::ErrorTrajectoryDuration)."""
 _PIECES = 9  # per segment and joint: the brake's 2 phases, then ruckig's 7
+_FOUND = ruckig.Result.Working, ruckig.Result.Finished  # calculate's success
 _PLANNERS = {}  # joints -> ruckig.Ruckig. Calls hold the GIL (the binding releases none), so one
 # instance serves every thread; its construction costs as much as a calculation.
 
@@ -55,43 +57,64 @@ def plan(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_velocities, v_
     accelerations (N, J) or None, start velocity and acceleration (J,) or None where none is
     given (or all 0). See that docstring."""
     n, joints = q.shape
-    moving, accelerating = v_start is not None, a_start is not None
-    v = np.zeros(q.shape) if v_knots is None else v_knots.copy()
-    a = np.zeros(q.shape) if a_knots is None else a_knots.copy()
-    if moving:
-        v[0] = np.where(v_start != 0, v_start, v[0])
-    if accelerating:
-        a[0] = np.where(a_start != 0, a_start, a[0])
-    if n > 2 and v_knots is None and via_velocities == "heuristic":
-        v[1:-1] = np.clip(heuristic_via_velocities(q, _heuristic_durations(
-            q[1:] - q[:-1], durations, v_max, a_max, j_max, synchronize)),
-            -v_max, v_max)  # clip: rounding
+    given = v_knots is not None or a_knots is not None  # states a brake may have to start
+    pinned = v_start is not None or a_start is not None
+    if given or pinned or (n > 2 and via_velocities == "heuristic"):
+        v, a = _knot_states(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_velocities,
+                            v_start, a_start, synchronize)
+        velocities, accelerations = v.tolist(), a.tolist()
+    else:  # at rest at every knot: rows of 0 without arrays of them (~0.9 us of np.zeros, tolist)
+        velocities = accelerations = [[0.0] * joints] * n
     planner = _Planner(joints, v_max, a_max, j_max,
                        synchronize or durations is not None, on_limit, synchronize)
-    if moving or accelerating or v_knots is not None or a_knots is not None:
+    if given or pinned:
         _check_states(v, a, v_max, a_max, j_max)  # the heuristic's are within the limits
     if durations is not None:  # (from the limits: when ruckig fails, `_calculate`)
         _check_length(q[1:] - q[:-1], durations, v_max)
-    targets = [q[1:].tolist(), v[1:].tolist(), a[1:].tolist()]
-    state = [q[0].tolist(), v[0].tolist(), a[0].tolist()]
+    positions = q.tolist()
+    state = [positions[0], velocities[0], accelerations[0]]
     segments, stretch = [], 1.0
-    given = v_knots is not None or a_knots is not None  # states a brake may have to start
     for i in range(n - 1):
         minimum = None if durations is None else float(durations[i])
-        target = [rows[i] for rows in targets]
+        target = [positions[i + 1], velocities[i + 1], accelerations[i + 1]]
         segment = planner.segment(i, state, target, minimum,
-                                  braked=given or (i == 0 and (moving or accelerating)),
-                                  last=i == n - 2)
+                                  braked=given or (i == 0 and pinned), last=i == n - 2)
         if minimum is not None:
             stretch = max(stretch, max(segment.durations) / minimum)
         segments.append(segment)
         # The next starts where this one ended as planned: its position, and the knot's
         # velocity and acceleration, which ruckig meets to ~1e-13.
         state = [segment.end_positions, target[1], target[2]]
-    knot_times = np.zeros((n, joints))
-    np.add.accumulate([s.durations for s in segments], axis=0, out=knot_times[1:])
-    return JerkLimitedTrajectory("jerk_limited", segments, q, knot_times, stretch,
-                                 (v[-1], a[-1]))
+    return JerkLimitedTrajectory("jerk_limited", segments, q, _knot_times(segments), stretch,
+                                 (velocities[-1], accelerations[-1]))
+
+
+def _knot_states(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_velocities, v_start,
+                 a_start, synchronize):
+    """The knot velocities and accelerations (N, J) of `plan`: the given ones or 0, the start
+    state in row 0 where it is not 0, and the heuristic via velocities unless given or "zero"."""
+    v = np.zeros(q.shape) if v_knots is None else v_knots.copy()
+    a = np.zeros(q.shape) if a_knots is None else a_knots.copy()
+    if v_start is not None:
+        v[0] = np.where(v_start != 0, v_start, v[0])
+    if a_start is not None:
+        a[0] = np.where(a_start != 0, a_start, a[0])
+    if len(q) > 2 and v_knots is None and via_velocities == "heuristic":
+        v[1:-1] = np.clip(heuristic_via_velocities(q, _heuristic_durations(
+            q[1:] - q[:-1], durations, v_max, a_max, j_max, synchronize)),
+            -v_max, v_max)  # clip: rounding
+    return v, a
+
+
+def _knot_times(segments):
+    """(N, J) s: when each joint passes each knot, the sums of the segments' durations."""
+    knot_times = np.zeros((len(segments) + 1, len(segments[0].durations)))
+    if len(segments) == 1:  # its durations are the sums: ~1.4 us of a list of rows and a sum
+        knot_times[1] = segments[0].durations
+    else:
+        knot_times[1:] = [segment.durations for segment in segments]
+        np.add.accumulate(knot_times[1:], axis=0, out=knot_times[1:])
+    return knot_times
 
 
 def _check_finite_limits(v_max, a_max, j_max):
@@ -123,10 +146,8 @@ def brake(position, velocity, acceleration, max_acceleration, max_jerk):
     segment = planner.segment(0, [q0.tolist(), v0.tolist(), a0.tolist()],
                               [q0.tolist(), [0.0] * joints, [0.0] * joints], None,
                               braked=True, last=False)
-    rest = np.array(segment.end_positions)
-    trajectory = JerkLimitedTrajectory("stop", [segment], np.stack([q0, rest]),
-                                       np.stack([np.zeros(joints), segment.durations]), 1.0,
-                                       (np.zeros(joints), np.zeros(joints)))
+    trajectory = JerkLimitedTrajectory("stop", [segment], np.array([q0, segment.end_positions]),
+                                       _knot_times([segment]), 1.0, ([0.0] * joints,) * 2)
     trajectory.prepare()  # a brake is streamed at once: not in the stream's first tick
     return trajectory
 
@@ -143,7 +164,7 @@ class JerkLimitedTrajectory(Trajectory):
         # Not Trajectory.__init__: that stores a PiecewisePolynomial made up front.
         self.method = method
         self._segments = segments
-        self._end_state = end_state  # the last knot's velocities and accelerations (J,)
+        self._end_state = end_state  # the last knot's velocities and accelerations, lists of J
         self.knot_positions = knot_positions
         self.knot_times = knot_times
         self.time_scale = time_scale
@@ -248,7 +269,7 @@ class _Planner:
 
     def __init__(self, joints, v_max, a_max, j_max, time_synchronized, on_limit, synchronize):
         limits = v_max.tolist(), a_max.tolist(), j_max.tolist()
-        if any(np.inf in limit for limit in limits):  # a test on the lists ruckig takes anyway
+        if math.inf in limits[0] + limits[1] + limits[2]:  # on the lists ruckig takes anyway
             _check_finite_limits(v_max, a_max, j_max)
         if joints not in _PLANNERS:
             _PLANNERS[joints] = ruckig.Ruckig(joints)
@@ -257,6 +278,7 @@ class _Planner:
         self.input.max_velocity, self.input.max_acceleration, self.input.max_jerk = limits
         self.input.synchronization = ruckig.Synchronization.Time if time_synchronized else \
             ruckig.Synchronization.No
+        self.time_synchronized = time_synchronized
         self.limits = v_max, a_max
         self.on_limit, self.synchronize = on_limit, synchronize
 
@@ -272,7 +294,7 @@ class _Planner:
         duration = trajectory.duration
         if minimum is None and duration == 0.0:  # nothing moves: MIN_SEGMENT_DURATION at rest
             return _Segment.still(start[0], MIN_SEGMENT_DURATION)
-        if inp.synchronization == ruckig.Synchronization.No:
+        if not self.time_synchronized:
             return _unsynchronized(trajectory.profiles[0], trajectory.independent_min_durations,
                                    braked, last)
         if minimum is not None and duration > minimum * (1 + LIMIT_TOLERANCE):
@@ -318,7 +340,7 @@ class _Planner:
         except ValueError:  # a Result the binding does not list: -101, ErrorTrajectoryDuration
             result = f"over its {MAX_SEGMENT_DURATION:g} s"
         duration = trajectory.duration  # set before ruckig refuses a long one
-        if result in (ruckig.Result.Working, ruckig.Result.Finished) and \
+        if result in _FOUND and \
                 0.0 <= duration <= MAX_SEGMENT_DURATION:
             return trajectory
         _check_length(np.subtract(inp.target_position, inp.current_position)[None],
