@@ -22,8 +22,8 @@ from .errors import TrajectoryError
 from .limits import LIMIT_TOLERANCE
 from .plan_durations import MIN_SEGMENT_DURATION
 from .plan_input import limit, start_value
-from .trajectory import Trajectory
 from .polynomial import PiecewisePolynomial, heuristic_via_velocities
+from .trajectory import Trajectory
 
 MAX_SEGMENT_DURATION = 7.6e3
 """Seconds: ruckig refuses a longer trajectory (its Result::ErrorTrajectoryDuration)."""
