@@ -27,8 +27,10 @@
     # tip_frame: the robot's (below)
     max_linear_velocity: 0.25  # 0.001..10 m/s
     max_linear_acceleration: 1.0  # 0.001..100 m/s^2
+    max_linear_jerk: 500.0  # 0.001..100000 m/s^3
     max_angular_velocity: 1.0  # 0.001..20 rad/s
     max_angular_acceleration: 4.0  # 0.001..200 rad/s^2
+    max_angular_jerk: 2000.0  # 0.001..200000 rad/s^3
     ik_position_tolerance: 0.0001  # 1e-09..0.01 m
     ik_orientation_tolerance: 0.001  # 1e-09..0.1 rad
     singularity_threshold: 0.01  # 0..1

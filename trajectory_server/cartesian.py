@@ -22,14 +22,18 @@ b the first unfinished segment. While one s_i moves, this is the segment formula
 Time law
 --------
 Each s_i(t) comes from `interpolation.plan` (``interpolator``: linear, cubic, spline, quintic,
-lspb) as a one-joint move 0 -> 1 under the limits the Cartesian ones put on it, with L_i = |dp_i|
-metres and theta_i = |w_i| radians:
+lspb, jerk_limited) as a one-joint move 0 -> 1 under the limits the Cartesian ones put on it, with
+L_i = |dp_i| metres and theta_i = |w_i| radians:
 
     |ds/dt| <= min(v_lin / L_i, v_ang / theta_i),   |d2s/dt2| <= min(a_lin / L_i, a_ang / theta_i),
+    |d3s/dt3| <= min(j_lin / L_i, j_ang / theta_i)  (jerk_limited),
 
 so with times from the limits the slower of translation and rotation sets each segment's duration
-(LSPB: accelerate, cruise at the binding limit, decelerate). Given times that are too short are
-stretched uniformly (``on_limit="scale"``) or rejected (``"reject"``), as for joint goals.
+(LSPB: accelerate, cruise at the binding limit, decelerate; jerk_limited: ruckig's time-optimal
+profile). On a line the tip's velocity, acceleration and jerk are dp_i times those of s, and its
+angular ones w_i times them (one axis), so the tip keeps the Cartesian limits exactly. Given
+times that are too short are stretched uniformly (``on_limit="scale"``) or rejected
+(``"reject"``, naming the Cartesian limit that binds), as for joint goals.
 
 * Via poses: the segments run one after the other, each rest-to-rest, so the arm stops at every
   via pose (a corner cannot be passed at speed on straight lines).
@@ -74,16 +78,17 @@ Walking along the samples, the first that fails gives the reason; at one sample 
 ``unreachable`` (no convergence within MAX_IK_ITERATIONS), ``singularity`` (min_j s_j <
 singularity_threshold), ``joint_jump`` (a joint moves more than max_joint_step between samples,
 whatever on_limit says). Then the joint velocity and acceleration limits on the samples' finite
-differences: ``on_limit="scale"`` stretches the time law uniformly (q(s(t / k)): velocities 1/k,
-accelerations 1/k^2) and solves again (up to _MAX_STRETCHES times, then as ``"reject"``: the
-samples move with the stretch, so the IK's finite differences need not shrink with it),
-``"reject"`` raises ``velocity_limit`` or
-``acceleration_limit`` (linear, whose velocity jumps by design, has no acceleration check, as for
-joint goals). Input errors: ``unknown_frame``, ``frame_not_fixed`` (a base frame that moves with
-the joints), ``not_finite``, ``quaternion_not_unit`` (|q| - 1 beyond 1e-6), ``invalid_input``,
-``no_points``, ``negative_time``, ``time_not_increasing``, and ``start_mismatch`` for a first pose
-at time 0 that is not the current tip pose within the IK tolerances (q and -q are the same
-rotation: poses are compared as rotation matrices).
+differences, and with jerk_limited and a joint jerk limit (``Limits.jerk``) the jerk, as the
+stream's check estimates it (`_jerks`): ``on_limit="scale"`` stretches the time law uniformly
+(q(s(t / k)): velocities 1/k, accelerations 1/k^2, jerks 1/k^3) and solves again (up to
+_MAX_STRETCHES times, then as ``"reject"``: the samples move with the stretch, so the IK's
+finite differences need not shrink with it), ``"reject"`` raises ``velocity_limit``,
+``acceleration_limit`` or ``jerk_limit`` (linear, whose velocity jumps by design, has no
+acceleration check, as for joint goals). Input errors: ``unknown_frame``, ``frame_not_fixed``
+(a base frame that moves with the joints), ``not_finite``, ``quaternion_not_unit`` (|q| - 1
+beyond 1e-6), ``invalid_input``, ``no_points``, ``negative_time``, ``time_not_increasing``, and
+``start_mismatch`` for a first pose at time 0 that is not the current tip pose within the IK
+tolerances (q and -q are the same rotation: poses are compared as rotation matrices).
 """
 
 from dataclasses import dataclass
@@ -95,10 +100,11 @@ import pinocchio
 
 from .bounds import check_bounds, check_times
 from .errors import GoalRejected, TrajectoryError
-from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan, stop
+from .interpolation import METHODS, MIN_SEGMENT_DURATION, plan
+from .jerk import rest_to_rest_duration
 from .lspb import PSEUDO_VIA_FRACTION, blends
 from .limits import Limits
-from .motion import Motion, Part, check_motion_duration
+from .motion import Motion, Part, brake, check_motion_duration
 from .polynomial import PiecewisePolynomial, hermite_segments, time_coefficients
 
 __all__ = ["CartesianSettings", "CartesianTrajectory", "plan_cartesian_goal",
@@ -119,6 +125,13 @@ PASS_THROUGH_MAX_POSES = 100
 """The most poses a pass_through goal may have: its time law is one LSPB over all segments at
 once (a segment is a joint of it), so its work grows with the square of their number (100 poses
 take ~0.2 s, 300 ~2 s, 1000 ~20 s and 2 GB)."""
+CARTESIAN_LIMITS = tuple(f"max_{kind}_{quantity}" for kind in ("linear", "angular")
+                         for quantity in ("velocity", "acceleration", "jerk"))
+"""The CartesianSettings fields that bound the tip: m/s^n (linear), rad/s^n (angular)."""
+_PROGRESS_LIMIT_CEILING = 1e6
+"""On a retry of a jerk_limited progress law that ruckig found no profile for (`_progress_law`):
+the largest velocity, acceleration and jerk limit given to it, in time units of the segment's
+duration (in which a profile 0 -> 1 at the jerk limit alone needs 2, 8 and 32)."""
 _SVD_OPTIONS = int(eigenpy.DecompositionOptions.ComputeThinU) | int(
     eigenpy.DecompositionOptions.ComputeThinV)
 
@@ -126,7 +139,10 @@ _SVD_OPTIONS = int(eigenpy.DecompositionOptions.ComputeThinU) | int(
 @dataclass(frozen=True)
 class CartesianSettings:
     """How Cartesian goals are planned (the node's parameters). The Cartesian limit defaults are
-    deliberately gentle; the IK tolerances and the singularity threshold are the README's."""
+    deliberately gentle; the jerk ones are Franka's Cartesian jerk limits scaled as the
+    acceleration ones are scaled from Franka's (6500 m/s^3 / 13, 12500 rad/s^3 * 4 / 25: the
+    acceleration ramps in a / j = 2 ms, as under Franka's). The IK tolerances and the
+    singularity threshold are the README's."""
     interpolator: str = "quintic"
     pass_through: bool = False              # lspb: pseudo via poses, every pose reached at its time
     on_limit: str = "scale"                 # "scale" or "reject"
@@ -134,6 +150,8 @@ class CartesianSettings:
     max_linear_acceleration: float = 1.0    # m/s^2
     max_angular_velocity: float = 1.0       # rad/s
     max_angular_acceleration: float = 4.0   # rad/s^2
+    max_linear_jerk: float = 500.0          # m/s^3 (jerk_limited)
+    max_angular_jerk: float = 2000.0        # rad/s^3 (jerk_limited)
     ik_position_tolerance: float = 1e-4     # m
     ik_orientation_tolerance: float = 1e-3  # rad
     singularity_threshold: float = 0.01     # smallest singular value of the 6 x n Jacobian
@@ -148,13 +166,17 @@ class CartesianSettings:
                              f"{', '.join(METHODS)}")
         if self.on_limit not in ("scale", "reject"):
             raise ValueError(f"on_limit: {self.on_limit!r} is neither 'scale' nor 'reject'")
-        for name in ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-                     "max_angular_acceleration", "ik_position_tolerance",
-                     "ik_orientation_tolerance", "max_joint_step"):
+        for name in CARTESIAN_LIMITS + ("ik_position_tolerance", "ik_orientation_tolerance",
+                                        "max_joint_step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: {getattr(self, name)} must be positive")
         if not self.singularity_threshold >= 0:
             raise ValueError(f"singularity_threshold: {self.singularity_threshold} must be >= 0")
+        if self.interpolator == "jerk_limited":
+            for name in CARTESIAN_LIMITS:
+                if not getattr(self, name) < np.inf:
+                    raise ValueError(f"{name}: {getattr(self, name)}: jerk_limited needs finite "
+                                     f"Cartesian limits")
 
 
 class CartesianTrajectory:
@@ -221,7 +243,7 @@ def plan_cartesian_goal(robot, joint_index, start_positions, poses, times=None, 
     index = arm.joint_index
     if limits is None:
         limits = Limits(robot.lower[index], robot.upper[index], robot.max_velocity[index],
-                        robot.max_acceleration[index])
+                        robot.max_acceleration[index], robot.max_jerk[index])
     start = _vector(start_positions, len(index), "start_positions")
     if np.any((start < limits.lower) | (start > limits.upper)):
         j = int(np.argmax((start < limits.lower) | (start > limits.upper)))
@@ -492,14 +514,14 @@ class _Path:
         self.angles = np.linalg.norm(self.turns, axis=1)
 
     def progress_limits(self, settings):
-        """Per segment, the limits on ds/dt (1/s) and d2s/dt2 (1/s^2) that the Cartesian limits
-        impose (inf for a segment that does not move)."""
+        """Per segment, the limits on ds/dt (1/s), d2s/dt2 (1/s^2) and d3s/dt3 (1/s^3) that the
+        Cartesian limits impose, min(linear / L_i, angular / theta_i) (inf for a segment that
+        does not move): the tip's linear and angular derivatives are L_i and theta_i times
+        those of s (a straight line, and a rotation about one axis)."""
         with np.errstate(divide="ignore"):
-            velocity = np.minimum(settings.max_linear_velocity / self.lengths,
-                                  settings.max_angular_velocity / self.angles)
-            acceleration = np.minimum(settings.max_linear_acceleration / self.lengths,
-                                      settings.max_angular_acceleration / self.angles)
-        return velocity, acceleration
+            return tuple(np.minimum(getattr(settings, f"max_linear_{quantity}") / self.lengths,
+                                    getattr(settings, f"max_angular_{quantity}") / self.angles)
+                         for quantity in ("velocity", "acceleration", "jerk"))
 
     def at(self, progress):
         """`_Progress` of K samples -> world positions (K, 3), rotations (K, 3, 3) and the
@@ -597,19 +619,20 @@ def _time_law(path, durations, settings, arm):
     pass_through = settings.pass_through and method == "lspb" and m > 1
     if pass_through and durations is not None:
         return _pass_through_law(path, durations, settings, arm)
-    velocity, acceleration = path.progress_limits(settings)
+    limits = np.stack(path.progress_limits(settings), axis=1)  # (M, 3): v, a, jerk of s
     plans = {}  # segments with the same duration and limits (evenly spaced poses) share a plan
 
     def segment(i, duration, on_limit):
-        moving = np.isfinite(velocity[i]) or np.isfinite(acceleration[i])
+        moving = np.isfinite(limits[i]).any()
         if duration is None and not moving:
             duration = MIN_SEGMENT_DURATION
-        key = (duration, on_limit, velocity[i], acceleration[i])
+        # A segment that does not move keeps the tip (and the joints) still whatever its law:
+        # quintic, which needs no finite limit.
+        law_method = method if moving or method != "jerk_limited" else "quintic"
+        key = (duration, on_limit, law_method, *limits[i])
         if key not in plans:
             try:
-                plans[key] = plan([0.0, 1.0], None if duration is None else [0.0, duration],
-                                  method=method, max_velocity=velocity[i],
-                                  max_acceleration=acceleration[i], on_limit=on_limit)
+                plans[key] = _progress_law(law_method, duration, limits[i], on_limit)
             except TrajectoryError as error:
                 raise _limit_rejection(error, path, i, duration, settings, arm) from None
         return plans[key]
@@ -627,9 +650,75 @@ def _time_law(path, durations, settings, arm):
     return path, _TimeLaw(m, parts, knot_times, scale, method)
 
 
+def _progress_law(method, duration, limits, on_limit):
+    """The progress 0 -> 1 of one segment in `duration` s (None: from the limits, and at least
+    MIN_SEGMENT_DURATION, as every method's segments last) under the progress limits (3,)
+    (velocity, acceleration, jerk; jerk for jerk_limited only). Where ruckig finds no profile
+    (its numerics: e.g. a segment of a few micrometres, whose progress limits are ~1e4 times a
+    centimetre's), it plans again in time units of the segment's duration c (the rest-to-rest
+    optimum, or the given duration if longer), with the limits c^n times as large and none
+    above _PROGRESS_LIMIT_CEILING: never faster than the limits allow, and slower than
+    time-optimal only where a limit the profile hardly uses was lowered to that ceiling (by at
+    most 0.2 % on 10,000 random segments)."""
+    velocity, acceleration, jerk = limits
+    extra = {"max_jerk": jerk} if method == "jerk_limited" else {}
+    try:
+        law = plan([0.0, 1.0], None if duration is None else [0.0, duration], method=method,
+                   max_velocity=velocity, max_acceleration=acceleration, on_limit=on_limit,
+                   **extra)
+    except TrajectoryError as error:
+        if error.reason != "no_profile":
+            raise
+        law = _rescaled_law(method, duration, limits, on_limit)
+    if duration is None and law.duration < MIN_SEGMENT_DURATION:  # (ruckig's can be shorter)
+        return _progress_law(method, MIN_SEGMENT_DURATION, limits, on_limit)
+    return law
+
+
+def _rescaled_law(method, duration, limits, on_limit):
+    """`_progress_law` planned in time units of c seconds (its docstring): a _TimeScaled.
+    Its TrajectoryError gives the shortest duration it allows (`limit`) in seconds."""
+    unit = float(rest_to_rest_duration(1.0, *limits))
+    unit = unit if duration is None else max(unit, duration)
+    scaled = np.minimum(limits * unit ** np.arange(1, 4), _PROGRESS_LIMIT_CEILING)
+    try:
+        law = plan([0.0, 1.0], None if duration is None else [0.0, duration / unit],
+                   method=method, max_velocity=scaled[0], max_acceleration=scaled[1],
+                   max_jerk=scaled[2], on_limit=on_limit)
+    except TrajectoryError as error:
+        raise TrajectoryError(str(error), reason=error.reason, field=error.field,
+                              index=error.index, joint=error.joint, value=duration,
+                              limit=None if error.limit is None else error.limit * unit
+                              ) from None
+    return _TimeScaled(law, unit)
+
+
+class _TimeScaled:
+    """A one-joint trajectory planned in time units of `unit` seconds, sampled in seconds:
+    s(t) = law(t / unit), ds/dt = law' / unit, d2s/dt2 = law'' / unit^2."""
+
+    def __init__(self, law, unit):
+        self.law, self.unit = law, unit
+        self.duration = law.duration * unit
+        self.time_scale = law.time_scale
+
+    def sample(self, t):
+        s, velocity, acceleration = self.law.sample(np.asarray(t) / self.unit)
+        return s, velocity / self.unit, acceleration / self.unit ** 2
+
+
 def _limit_rejection(error, path, i, duration, settings, arm):
     """A progress-law TrajectoryError in the words of the Cartesian limits."""
     where = f"segment {i} (to pose {_pose_text(arm, path.positions[i + 1], path.rotations[i + 1])})"
+    if error.field == "times" and error.reason in ("velocity_limit", "acceleration_limit",
+                                                   "jerk_limit"):
+        # jerk_limited, on_limit='reject': ruckig's shortest duration, and the limit it reaches
+        quantity = error.reason.removesuffix("_limit")
+        name, limit, unit = _binding_limit(path, i, settings, quantity)
+        return GoalRejected(error.reason, f"{where} in {duration:g} s cannot be met: the "
+                                          f"Cartesian limits allow {error.limit:.6g} s at the "
+                                          f"least (at {name} {limit:g} {unit}; "
+                                          f"on_limit='{settings.on_limit}')")
     if error.field == "times":  # no stretch up to the planner's bound fits: its words
         return GoalRejected(error.reason, f"{where} in {duration:g} s: {error}")
     if error.reason in ("velocity_limit", "acceleration_limit"):
@@ -654,6 +743,18 @@ def _limit_rejection(error, path, i, duration, settings, arm):
     return GoalRejected(error.reason, f"{where}: {error}")
 
 
+def _binding_limit(path, i, settings, quantity):
+    """The Cartesian limit that sets segment i's progress limit of `quantity` (velocity,
+    acceleration or jerk): linear / L_i or angular / theta_i, the smaller. (name, value, unit)."""
+    power = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}[quantity]
+    linear, angular = (getattr(settings, f"max_{kind}_{quantity}") for kind in ("linear",
+                                                                               "angular"))
+    with np.errstate(divide="ignore"):
+        if linear / path.lengths[i] <= angular / path.angles[i]:
+            return f"max_linear_{quantity}", linear, "m" + power
+    return f"max_angular_{quantity}", angular, "rad" + power
+
+
 def _pass_through_law(path, durations, settings, arm):
     """The lecture's pseudo via points in the operational space (module docstring): the path
     through the pseudo via poses and its time law, one LSPB over all its segments, stretched
@@ -673,7 +774,7 @@ def _pass_through_law(path, durations, settings, arm):
     pseudo = _Path(np.array(pseudo_positions + [path.positions[-1]]),
                    np.array(pseudo_rotations + [path.rotations[-1]]))
     times = np.array(pseudo_times + [knot_times[-1]])
-    v_max, a_max = pseudo.progress_limits(settings)
+    v_max, a_max, _ = pseudo.progress_limits(settings)
     segments = len(pseudo.steps)
     staircase = (np.arange(segments + 1)[:, None] > np.arange(segments)[None]).astype(float)
     stretch = 1.0
@@ -741,10 +842,17 @@ def _solve(arm, path, law, start, limits, settings, sample_period):
         solutions, errors, tip_rotations, sigma = _solve_samples(
             arm, target_positions, target_rotations, increments, start, limits, settings, times)
         velocities, accelerations = _finite_differences(times, solutions, progress.resting)
-        velocity_ratio = np.max(np.abs(velocities) / limits.velocity, axis=0, initial=0.0)
-        acceleration_ratio = np.zeros_like(velocity_ratio) if law.method == "linear" else \
-            np.max(np.abs(accelerations) / limits.acceleration, axis=0, initial=0.0)
-        ratio = max(velocity_ratio.max(), np.sqrt(acceleration_ratio.max()))
+        # (kind, estimates (n, J), the sample of each row's first, power of 1/k, limit, unit)
+        checks = [("velocity", velocities, 0, 1, limits.velocity, "rad/s")]
+        if law.method != "linear":  # (whose velocity jumps by design, as for joint goals)
+            checks.append(("acceleration", accelerations, 1, 2, limits.acceleration, "rad/s^2"))
+        if law.method == "jerk_limited" and limits.jerk is not None:
+            checks += [("jerk", jerks, offset, 3, limits.jerk, "rad/s^3")
+                       for jerks, offset in _jerks(times, solutions, velocities)]
+        # a stretch of time by k divides each estimate by k^power
+        ratios = [np.max(np.abs(values) / limit, initial=0.0) ** (1 / power)
+                  for _, values, _, power, limit, _ in checks]
+        ratio = max(ratios)
         if ratio <= 1 + _LIMIT_TOLERANCE:
             base_targets = arm.to_base(target_positions, target_rotations)
             tips = arm.to_base(target_positions - errors[:, :3], tip_rotations)
@@ -753,13 +861,10 @@ def _solve(arm, path, law, start, limits, settings, sample_period):
         if settings.on_limit == "reject" or attempt == _MAX_STRETCHES - 1:
             # (stretching changes the samples, so IK residuals need not shrink with it: after
             # _MAX_STRETCHES the limits are reported as not met)
-            over_velocity = velocity_ratio.max() > 1 + _LIMIT_TOLERANCE
-            kind = "velocity" if over_velocity else "acceleration"
-            values = velocities if over_velocity else accelerations
-            limit = limits.velocity if over_velocity else limits.acceleration
+            kind, values, offset, _, limit, unit = next(
+                check for check, r in zip(checks, ratios) if r > 1 + _LIMIT_TOLERANCE)
             i, j = np.unravel_index(np.argmax(np.abs(values) / limit), values.shape)
-            k = i if over_velocity else i + 1  # accelerations are at the interior samples
-            unit = "rad/s" if over_velocity else "rad/s^2"
+            k = i + offset
             how = "on_limit='reject'" if settings.on_limit == "reject" else \
                 f"still, after stretching time {stretch:.4g}x in {_MAX_STRETCHES} tries"
             raise GoalRejected(f"{kind}_limit", f"at t = {times[k]:.4f} s ("
@@ -782,6 +887,19 @@ def _finite_differences(times, positions, resting):
     velocities[resting] = 0.0
     accelerations = 2.0 * np.diff(slopes, axis=0) / (h[:-1] + h[1:])
     return velocities, accelerations
+
+
+def _jerks(times, positions, velocities):
+    """The jerk estimates the stream's check makes of these samples (`check`), each with the
+    index of the sample its rows start at: third divided differences of the positions, 6
+    q[t_k-1..t_k+2] (K-3, J), and second divided differences of the velocities, 2 v[t_k-1..t_k+1]
+    (K-2, J); both are means of the jerk over their spans (exact for cubics)."""
+    def divided(values, order):
+        for n in range(1, order + 1):
+            values = np.diff(values, axis=0) / (times[n:] - times[:-n])[:, None]
+        return values
+
+    return [(6.0 * divided(positions, 3), 1), (2.0 * divided(velocities, 2), 1)]
 
 
 def _solve_samples(arm, target_positions, target_rotations, increments, start, limits, settings,
@@ -883,17 +1001,20 @@ def plan_cartesian_motion(robot, joint_index, motion, start, poses, times, frame
                           limits, settings, sample_period):
     """The Motion that carries out a Cartesian goal from time `start` (seconds): a straight line
     cannot start from a moving arm without a velocity jump, so if the state of `motion` at
-    `start` moves, every joint first brakes to rest at max_acceleration, and the line starts
-    where they stopped. joint_index: the node's joints as indices into robot.joint_names;
-    poses: (xyz m, quaternion xyzw) in base_frame; settings: `cartesian.CartesianSettings`, whose
+    `start` moves, every joint first brakes to rest (`motion.brake`: at max_acceleration; with
+    jerk_limited and limits.jerk, time-optimally under max_acceleration and max_jerk from the
+    state's acceleration, which stays continuous), and the line starts where they stopped.
+    joint_index: the node's joints as indices into robot.joint_names; poses: (xyz m,
+    quaternion xyzw) in base_frame; settings: `cartesian.CartesianSettings`, whose
     max_duration bounds the line and the brake together. Raises GoalRejected."""
-    q0, v0, _ = motion.sample(start)
+    q0, v0, a0 = motion.sample(start)
     joints = np.arange(len(q0))
     parts, line_start, q_line = [], start, q0
-    if np.any(v0 != 0):
-        brake = stop(q0, v0, limits.acceleration)
-        parts.append(Part(start, joints, brake))
-        line_start, q_line = start + brake.duration, brake.knot_positions[-1]
+    jerk_limited = settings.interpolator == "jerk_limited" and limits.jerk is not None
+    if np.any(v0 != 0) or (jerk_limited and np.any(a0 != 0)):
+        stopping = brake(q0, v0, a0, limits, joints, jerk_limited)
+        parts.append(Part(start, joints, stopping))
+        line_start, q_line = start + stopping.duration, stopping.knot_positions[-1]
     line = plan_cartesian_goal(robot, joint_index, q_line, poses, times, frame, base_frame,
                                limits, settings, sample_period)
     parts.append(Part(line_start, joints, line))

@@ -33,9 +33,10 @@ SCALING_FLOOR = 1e-3       # the smallest velocity_scaling and acceleration_scal
 ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
 """Parameters rclpy declares itself on every node."""
 SIM_TIME_PROBLEM = "sim time is not supported: the setpoint stream runs on the system clock"
-CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_angular_velocity",
-                     "max_angular_acceleration", "ik_position_tolerance",
-                     "ik_orientation_tolerance", "singularity_threshold", "max_joint_step")
+CARTESIAN_NUMBERS = ("max_linear_velocity", "max_linear_acceleration", "max_linear_jerk",
+                     "max_angular_velocity", "max_angular_acceleration", "max_angular_jerk",
+                     "ik_position_tolerance", "ik_orientation_tolerance",
+                     "singularity_threshold", "max_joint_step")
 """The parameters that are fields of cartesian.CartesianSettings (floats)."""
 
 
@@ -380,10 +381,15 @@ TABLE = {spec.name: spec for spec in (
          "Cartesian goals: tip speed"),
     Spec("max_linear_acceleration", "double", 1.0, "m/s^2", False, real(1e-3, 100.0, "m/s^2"),
          "Cartesian goals: tip acceleration"),
+    Spec("max_linear_jerk", "double", 500.0, "m/s^3", False, real(1e-3, 100_000.0, "m/s^3"),
+         "Cartesian goals, interpolator jerk_limited: tip jerk"),
     Spec("max_angular_velocity", "double", 1.0, "rad/s", False, real(1e-3, 20.0, "rad/s"),
          "Cartesian goals: tip angular speed"),
     Spec("max_angular_acceleration", "double", 4.0, "rad/s^2", False,
          real(1e-3, 200.0, "rad/s^2"), "Cartesian goals: tip angular acceleration"),
+    Spec("max_angular_jerk", "double", 2000.0, "rad/s^3", False,
+         real(1e-3, 200_000.0, "rad/s^3"),
+         "Cartesian goals, interpolator jerk_limited: tip angular jerk"),
     Spec("ik_position_tolerance", "double", 1e-4, "m", False, real(1e-9, 0.01, "m"),
          "IK must reach every sample this closely"),
     Spec("ik_orientation_tolerance", "double", 1e-3, "rad", False, real(1e-9, 0.1, "rad"),
