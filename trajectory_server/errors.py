@@ -26,7 +26,7 @@ REASONS = {
     "velocity_limit": "a velocity above max_velocity (on_limit: reject; or a Cartesian path that stretching time did not fit)",
     "acceleration_limit": "an acceleration above max_acceleration (on_limit: reject; or a Cartesian path that stretching time did not fit)",
     "infeasible_blend": "LSPB blends that do not fit the given times at the blend acceleration",
-    "jerk_limit": "a segment too short for max_jerk at its given time (jerk_limited, on_limit: reject)",
+    "jerk_limit": "a segment too short for max_jerk (Cartesian: max_linear_jerk, max_angular_jerk) at its given time, or a Cartesian path whose joints need more than max_jerk (jerk_limited, on_limit: reject)",
     "missing_limit": "times from the limits without a velocity or acceleration limit",
     "too_long": "a plan (brakes included) longer than max_duration, or a goal that cannot be done within it (a jerk_limited segment: ruckig's 7600 s)",
     "nonzero_end_velocity": "a last point with a non-zero velocity or acceleration (allow_nonzero_velocity_at_trajectory_end is false)",
