@@ -3,6 +3,7 @@
 Radians and seconds. Arrays are (knots or segments, joints). numpy only; no ROS imports.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,11 @@ def blends(positions, durations, acceleration, start_velocity=None):
 
     Two knots (lecture, single segment): t_b = T/2 - sqrt(a^2 T^2 - 4 a |dq|) / (2a), the blends
     taking the sign of dq, so that 75 -> 15 works as 15 -> 75 does; a^2 T^2 - 4 a |dq| below 0
-    by rounding alone (a relative 1e-12) is the triangular move, t_b = T/2.
+    by rounding alone (a relative 1e-12) is the triangular move, t_b = T/2. Computed as
+    t_b = 2|dq|/a / (T + sqrt(a^2 T^2 - 4 a |dq|) / a), the same without cancelling T/2 against
+    the root: short blends (a T^2 >> |dq|) lost a relative eps a T^2 / |dq| of the slope, and
+    with it the end position (1e-7 rad at 1e6 rad/s^2 over 100 s). The end blends (below)
+    likewise.
     More knots (lecture, several segments):
       first:    a_1 = SGN(q_2 - q_1)|a|,  t_1 = t_d12 - sqrt(t_d12^2 - 2 (q_2 - q_1)/a_1),
                 v_12 = (q_2 - q_1) / (t_d12 - t_1/2),  t_12 = t_d12 - t_1 - t_2/2;
@@ -69,7 +74,8 @@ def blends(positions, durations, acceleration, start_velocity=None):
             # the limits give) the blends meet at T/2: t_b = T/2 exactly, not NaN.
             rounding = (discriminant < 0) & (discriminant >= -1e-12 * reach)
             np.copyto(discriminant, 0.0, where=rounding)
-            tb = np.where(d > 0, T / 2 - np.sqrt(discriminant) / (2 * a), 0.0)
+            tb = np.where(discriminant == 0, T / 2, 2 * d / a / (T + np.sqrt(discriminant) / a))
+            tb = np.where(d > 0, tb, 0.0)
             sign = np.sign(dq[0])
             return Blends(accelerations=np.stack([sign * a, -sign * a]),
                           blend_times=np.stack([tb, tb]),
@@ -98,8 +104,11 @@ def blends(positions, durations, acceleration, start_velocity=None):
 
 def _end_blend_time(td, dq, a):
     """t = t_d - sqrt(t_d^2 - 2 dq / a_1) with a_1 = SGN(dq)|a|, so 2 dq / a_1 = 2|dq|/|a| (0 for
-    dq = 0, whatever a): the first-segment formula, and with dq = q_{n-1} - q_n the last one's."""
-    return np.where(dq != 0, td - np.sqrt(td * td - 2 * np.abs(dq) / a), 0.0)
+    dq = 0, whatever a): the first-segment formula, and with dq = q_{n-1} - q_n the last one's.
+    Computed as 2|dq|/|a| / (t_d + sqrt(t_d^2 - 2|dq|/|a|)), without cancellation (see
+    `blends`); NaN where t_d^2 < 2|dq|/|a| (impossible), as the root is."""
+    span = 2 * np.abs(dq) / a
+    return np.where(dq != 0, span / (td + np.sqrt(td * td - span)), 0.0)
 
 
 def stretch_needed(b, durations, must_contain=None):
@@ -129,10 +138,13 @@ def problems(b, durations, must_contain=None):
 def minimum_acceleration(positions, durations, joint, must_contain=None, start_velocity=None):
     """The smallest |acceleration| (to 1e-9 relative) with which every blend of `joint` fits,
     its first blend leaving from start_velocity (J,) if given (as in `blends`); inf where none
-    that the blend formulas can compute does (a^2 overflows for a move of 1e300 rad): the
-    doubling stops there."""
+    that the blend formulas can compute does: the doubling stops there. The bisection stops,
+    too, where no float lies between its ends; a joint that neither moves nor starts moving fits
+    every acceleration above 0 (0 itself is no blend's): the smallest float, where it ends."""
     q, td = positions[:, [joint]], durations[:, [joint]]
     v0 = None if start_velocity is None else start_velocity[[joint]]
+    if (q == q[0]).all() and (v0 is None or v0[0] == 0):
+        return math.ulp(0.0)
 
     def fits(a):
         return not problems(blends(q, td, a, v0), td, must_contain).any()
@@ -141,11 +153,10 @@ def minimum_acceleration(positions, durations, joint, must_contain=None, start_v
     while hi < np.inf and not fits(hi):
         hi *= 2.0
     lo = 0.0
-    while hi - lo > 1e-9 * hi:
-        mid = 0.5 * (lo + hi)
-        if not lo < mid < hi:  # no float between them (a joint that never moves fits any a)
-            break
+    mid = 0.5 * hi
+    while hi - lo > 1e-9 * hi and lo < mid < hi:
         lo, hi = (lo, mid) if fits(mid) else (mid, hi)
+        mid = 0.5 * (lo + hi)
     return hi
 
 
