@@ -15,6 +15,15 @@ from scipy.linalg.lapack import dgtsv
 from scipy.special import comb
 
 
+LONG = 1e50
+"""s: segments longer than this have their coefficients from the unit form b_k / h^k, and their
+bounds from c_k h^k, by k divisions or products (`time_coefficients`, `_unit_interval`), and a
+PiecewisePolynomial whose breaks reach beyond it is evaluated by Horner's rule: h^5 and dt^5
+would overflow, 1/h^5 underflow, the terms c_k dt^k do not. A brake at 1e-300 rad/s^2 lasts
+1e300 s; a plan stretched to fit knot accelerations of 1e12 rad/s^2 under 1e-12 rad/s, 1e71 s.
+Shorter ones take the powers, which are faster."""
+
+
 _HERMITE = {  # unit-form coefficients b_0..b_D over the end values (see `hermite_segments`)
     3: np.array([[1, 0, 0, 0],
                  [0, 0, 1, 0],
@@ -64,16 +73,22 @@ def time_coefficients(unit, h, v0=None, acc0=None):
 
     v0 (M, J), acc0 (M, J) or None: the start velocities and accelerations the segments were
     made from, for a_1 = v0 and a_2 = acc0 / 2 exactly (b_1 / h and 2 b_2 / h^2 round).
+    Segments beyond LONG seconds: b_k divided by h, k times (1/h^k alone may underflow).
     """
     planes = np.empty(unit.shape)
     planes[0] = unit[0]
     inverse = 1.0 / h
+    long_segments = np.max(h) > LONG
     power = inverse  # 1/h^k, by repeated products (faster than numpy's pow)
     for k in range(1, len(unit)):
         if k == 1 and v0 is not None:
             planes[1] = v0
         elif k == 2 and acc0 is not None:
             np.multiply(acc0, 0.5, out=planes[2])
+        elif long_segments:
+            planes[k] = unit[k]
+            for _ in range(k):
+                planes[k] *= inverse
         else:
             np.multiply(unit[k], power, out=planes[k])
         if k + 1 < len(unit):
@@ -281,14 +296,17 @@ def _critical_values(b):
 
 
 def _real_roots(c):
-    """Real roots of sum_k c[k] x^k (a list, degree <= 3), in closed form.
+    """Real roots of sum_k c[k] x^k (a list, degree <= 3), in closed form; of a cubic whose
+    cubic term is under _NEARLY_QUADRATIC of its largest, those inside (0, 1) (all the callers
+    use), by `_roots_between_turns`.
 
     Leading terms below 1e-12 of the largest are dropped: for p' = c on [0, 1] they move p by
     less than that (and its value at an extremum only to second order). A quadratic by the
     cancellation-free q = -(c1 + sgn(c1) sqrt(c1^2 - 4 c2 c0))/2, x = q/c2 and c0/q. A cubic
     depressed to y^3 + p y + r (x = y - b/3): three real roots by the trigonometric form where
     r^2/4 + p^3/27 < 0, else the one by Cardano's formula with real cube roots; a Newton step
-    polishes them.
+    polishes them. Nearly quadratic, the shift b/3 is large and y^3 + p y + r cancels it away
+    (a quintic segment whose knot accelerations act over 1e11 s: no root near the right one).
     """
     largest = max(map(abs, c), default=0.0)
     while c and abs(c[-1]) <= 1e-12 * largest:
@@ -304,6 +322,8 @@ def _real_roots(c):
             return ()
         q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))
         return (q / c2, c0 / q) if q != 0.0 else (0.0,)
+    if abs(c[3]) < _NEARLY_QUADRATIC * largest:
+        return _roots_between_turns(c)
     c0, c1, c2, c3 = c
     b, c1, d = c2 / c3, c1 / c3, c0 / c3
     p = c1 - b * b / 3.0
@@ -328,12 +348,47 @@ def _real_roots(c):
     return polished
 
 
+_NEARLY_QUADRATIC = 1e-3
+"""A cubic whose cubic term is below this fraction of its largest has its roots in (0, 1)
+found by `_roots_between_turns`: Cardano's shift, larger than 300, would cost their digits."""
+
+
+def _roots_between_turns(c):
+    """The roots inside (0, 1) of the cubic sum_k c[k] x^k (a list) where it changes sign: its
+    turning points (the roots of its derivative, a quadratic in closed form) split [0, 1] into
+    monotone pieces, each with at most one root, found by bisection to the last bit. A root
+    without a sign change is a double one: where p' = c only touches 0, p has no extremum."""
+    def value(x):
+        return ((c[3] * x + c[2]) * x + c[1]) * x + c[0]
+
+    turns = [x for x in _real_roots([c[1], 2.0 * c[2], 3.0 * c[3]]) if 0.0 < x < 1.0]
+    edges = [0.0] + sorted(turns) + [1.0]
+    roots = []
+    for lo, hi in zip(edges, edges[1:]):
+        start, end = value(lo), value(hi)
+        rising = end > start
+        if (start > 0.0) == rising or (end < 0.0) == rising:
+            continue  # no sign change on this monotone piece
+        mid = 0.5 * (lo + hi)
+        while lo < mid < hi:
+            lo, hi = (mid, hi) if (value(mid) < 0.0) == rising else (lo, mid)
+            mid = 0.5 * (lo + hi)
+        roots.append(mid)
+    return roots
+
+
 def _unit_interval(coeffs, h):
-    """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1]."""
+    """Planes (D+1, S) of c_k h^k: the polynomials (..., D+1) on [0, h] in x = t/h on [0, 1].
+    Segments beyond LONG seconds: c_k times h, k times (h^k alone may overflow)."""
     shape, d1 = coeffs.shape[:-1], coeffs.shape[-1]
     full = np.empty(shape)
     full[...] = h  # broadcast, by a copy (np.broadcast_to's Python wrapper costs more)
     h = full.reshape(-1)
+    if h.size and h.max() > LONG:
+        b = coeffs.reshape(-1, d1).T.copy()
+        for k in range(1, d1):
+            b[k:] *= h
+        return b
     b = np.empty((d1, len(h)))  # h^k, by repeated products, then times c_k
     b[0] = 1.0
     for k in range(1, d1):
@@ -564,6 +619,15 @@ def _runs(groups, t, tc):
     return list(zip(starts, counts))
 
 
+def _horner(coefficients, x):
+    """sum_k c[..., k] x^k, coefficients (..., D+1) and x broadcast to (...): by Horner's rule,
+    finite wherever the terms are."""
+    value = coefficients[..., -1]
+    for k in range(coefficients.shape[-1] - 2, -1, -1):
+        value = value * x + coefficients[..., k]
+    return value
+
+
 def _powers(powers):
     """powers (D+1, ...) with dt in row 1 -> 1, dt, dt^2, ..., dt^D down the rows, by repeated
     products."""
@@ -610,13 +674,20 @@ class PiecewisePolynomial:
         last = self._packed[-1].reshape(len(groups), -1, d1)  # (G, 3J/G, D+1)
         powers = np.empty((d1, len(groups)))
         np.subtract(groups[:, -1], groups[:, -2], out=powers[1])
-        _powers(powers)
-        end = np.einsum("grd,dg->gr", last, powers).reshape(-1, 3)
+        if self._long:  # Horner's rule: dt^k may overflow
+            end = _horner(last, powers[1][:, None]).reshape(-1, 3)
+        else:
+            end = np.einsum("grd,dg->gr", last, _powers(powers)).reshape(-1, 3)
         end[:, 0] = self.final_positions
         for column, values in enumerate(self._planned_end, start=1):
             if values is not None:
                 end[:, column] = values
         return end.ravel()
+
+    @cached_property
+    def _long(self):
+        """Whether a break lies beyond LONG: then samples are Horner's."""
+        return bool(self.breaks[..., -1].max() > LONG)
 
     @cached_property
     def _durations(self):
@@ -649,14 +720,14 @@ class PiecewisePolynomial:
 
         The joints go in G groups that share breaks: all of them, or each on its own. Sorted
         times with long runs in each segment take one small matrix product per run and group,
-        others one product per sample.
+        others one product per sample (breaks beyond LONG: Horner's rule per sample).
         """
         groups = np.atleast_2d(self.breaks)  # (G, M+1)
         m, _, d1 = self._packed.shape
         packed = self._packed.reshape(m, len(groups), -1, d1)  # (M, G, 3J/G, D+1)
         hold = self._hold.reshape(len(groups), -1, 1)
         tc = np.clip(t, 0.0, groups[:, -1].max())
-        runs = _runs(groups, t, tc)
+        runs = None if self._long else _runs(groups, t, tc)
         if runs is not None:
             out = np.empty((len(groups), packed.shape[2], len(t)))
             powers = np.empty((d1, len(t)))
@@ -676,8 +747,11 @@ class PiecewisePolynomial:
             index = np.minimum(index - rows * groups.shape[1] - 1, m - 1)  # in its group
             powers = np.empty((d1,) + index.shape)  # (D+1, G, K)
             np.subtract(tc, groups[rows, index], out=powers[1])
-            _powers(powers)
-            out = np.einsum("dgk,gkrd->grk", powers, packed[index, rows])
+            if self._long:  # Horner's rule: dt^k may overflow
+                with np.errstate(over="ignore", invalid="ignore"):  # past a group's end: held
+                    out = _horner(packed[index, rows], powers[1][..., None]).transpose(0, 2, 1)
+            else:
+                out = np.einsum("dgk,gkrd->grk", _powers(powers), packed[index, rows])
             np.copyto(out, hold, where=(t > groups[:, -1:])[:, None])
             at_end = t == groups[:, -1:]
             if at_end.any():
