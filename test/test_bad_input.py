@@ -1,7 +1,5 @@
 """Every kind of bad input raises TrajectoryError (a ValueError) that names what failed."""
 
-import math
-
 import numpy as np
 import pytest
 
@@ -134,13 +132,14 @@ def test_segments_shorter_than_a_picosecond(step):
     assert e.field == "times" and e.index in (1, 2) and "less than 1e-12 s" in str(e)
 
 
-def test_lspb_blends_that_no_acceleration_fits_name_an_infinite_minimum():
-    """1e300 rad in 1 s at a given blend acceleration: the end blend needs 4e300 rad/s^2, and
-    the blend formula (a^2 T^2 - 4 a d) overflows there, so no acceleration it can compute
-    fits; the search for the smallest stops at inf instead of doubling forever."""
+def test_lspb_blends_for_a_move_beyond_the_core_range_are_not_searched():
+    """1e300 rad in 1 s at a given blend acceleration: the end blend would need 4e300 rad/s^2,
+    beyond what the blend formulas compute; the position is beyond CORE_RANGE (1e12) and
+    refused before any blend is searched."""
     e = rejected(positions=[0.0, 1e300], times=[0.0, 1.0], method="lspb",
                  blend_acceleration=1.0, max_acceleration=10.0)
-    assert e.reason == "infeasible_blend" and e.limit == math.inf
+    assert (e.reason, e.field, e.index, e.value, e.limit) == ("invalid_input", "positions", 1,
+                                                               1e300, 1e12)
 
 
 def test_lspb_from_rest_beyond_the_largest_stretch_is_a_limit_not_the_start_state():

@@ -159,15 +159,15 @@ def test_a_step_of_one_nanosecond_is_planned_and_less_is_not():
 
 @pytest.mark.parametrize("timed", [True, False])
 def test_a_plan_longer_than_max_duration_is_refused_before_it_is_sampled(timed):
-    """0.1 rad under an acceleration limit of 1e-300 rad/s^2: the plan lasts at least
-    2 sqrt(0.1 / 1e-300) ~ 6e149 s, and is refused without sampling the position check's
-    1e152 ticks."""
+    """0.1 rad under an acceleration limit of 1e-12 rad/s^2 (the core's smallest): the plan
+    lasts at least 2 sqrt(0.1 / 1e-12) ~ 6e5 s, and is refused without sampling the position
+    check's 6e7 ticks."""
     goal = JointGoal(NAMES, [list(HOME + 0.1)], [2.0 if timed else 0.0])
-    limits = Limits(LIMITS.lower, LIMITS.upper, LIMITS.velocity, np.full(J, 1e-300))
+    limits = Limits(LIMITS.lower, LIMITS.upper, LIMITS.velocity, np.full(J, 1e-12))
     error = rejected(plan_joint_goal, goal, NAMES, at_rest(), 0.0, limits,
                      Settings(max_duration=60.0), TICK)
     assert error.reason == "too_long" and "max_duration 60 s" in error.detail
-    assert float(error.detail.split("lasts ")[1].split(" s")[0]) >= 2 * math.sqrt(0.1 / 1e-300)
+    assert float(error.detail.split("lasts ")[1].split(" s")[0]) >= 2 * math.sqrt(0.1 / 1e-12)
 
 
 @pytest.mark.parametrize("velocity", [1e-300, 1e-6])

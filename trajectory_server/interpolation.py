@@ -51,11 +51,15 @@ from .errors import TrajectoryError
 from .plan_durations import (MIN_SEGMENT_DURATION, raise_if_first_segment_turns,
                              segment_durations)
 from .plan_fit import LimitFit
-from .plan_input import METHODS, check_input, limit
+from .plan_input import CORE_RANGE, METHODS, check_input, check_magnitudes, limit, start_value
 from .polynomial import PiecewisePolynomial
 from .trajectory import Trajectory
 
-__all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS", "MIN_SEGMENT_DURATION"]
+__all__ = ["plan", "stop", "Trajectory", "TrajectoryError", "METHODS", "MIN_SEGMENT_DURATION",
+           "CORE_RANGE"]
+
+_MAX_BRAKE = 1e306
+"""s and rad: the longest brake `stop` makes (sampled by Horner's rule, `polynomial.LONG`)."""
 
 
 def plan(positions, times=None, method="quintic", velocities=None, accelerations=None,
@@ -92,6 +96,11 @@ def plan(positions, times=None, method="quintic", velocities=None, accelerations
     TrajectoryError with reason "start_state" is raised: brake first (`stop`).
     max_jerk: (J,) or scalar rad/s^3, jerk_limited only (the other methods do not bound jerk).
     Raises TrajectoryError for input that cannot be planned.
+    Accepted magnitudes (CORE_RANGE, `plan_input.check_magnitudes`): positions, knot and start
+    velocities and accelerations up to 1e12, times up to 1e12 s (steps of at least 1e-12 s), and
+    max_velocity, max_acceleration and blend_acceleration within 1e-12..1e12 or inf; beyond,
+    "invalid_input" ("too_long" for times, "start_state" for the start state), and a start
+    state above its limit is "start_state" at once. jerk_limited: ruckig's own bounds (`jerk`).
     """
     p = check_input(positions, times, method, velocities, accelerations, via_velocities,
                     blend_acceleration, pass_through, max_velocity, max_acceleration, on_limit,
@@ -113,11 +122,26 @@ def stop(position, velocity, max_acceleration):
     """Bring joints at `position` (J,) rad moving at `velocity` (J,) rad/s to rest at constant
     deceleration max_acceleration (J,) rad/s^2, each in |v|/a seconds, then hold: the brake used
     on cancel and before a plan that cannot start from a moving state. Velocity stays
-    continuous and |velocity| only falls, so no limit can be exceeded."""
-    q0 = np.asarray(position, dtype=float)
-    v0 = np.asarray(velocity, dtype=float)
+    continuous and |velocity| only falls, so no limit can be exceeded.
+
+    Position and velocity finite and within CORE_RANGE; any positive max_acceleration (a brake
+    is never refused for its limit), but a brake longer than _MAX_BRAKE s or rad is "too_long":
+    beyond, its samples would overflow."""
+    q0 = start_value(position, np.size(position), "position")
+    v0 = start_value(velocity, len(q0), "velocity")
     a_max = limit(max_acceleration, len(q0), "max_acceleration")
-    duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)
+    check_magnitudes(dict(position=q0, velocity=v0), {}, {})
+    with np.errstate(over="ignore"):  # beyond _MAX_BRAKE: refused
+        duration = np.where(v0 != 0, np.abs(v0) / a_max, 0.0)
+        distance = 0.5 * np.abs(v0) * duration
+    too_long = ~((duration <= _MAX_BRAKE) & (distance <= _MAX_BRAKE))
+    if too_long.any():
+        k = int(np.argmax(too_long))
+        raise TrajectoryError(f"max_acceleration: joint {k}: braking from {v0[k]:.6g} rad/s at "
+                              f"{a_max[k]:.6g} rad/s^2 lasts {duration[k]:.6g} s over "
+                              f"{distance[k]:.6g} rad, beyond {_MAX_BRAKE:g}",
+                              reason="too_long", field="max_acceleration", joint=k,
+                              value=float(a_max[k]), limit=_MAX_BRAKE)
     deceleration = -np.sign(v0) * np.where(np.isfinite(a_max), a_max, 0.0)
     times = np.stack([np.zeros_like(duration), duration])  # one piece per joint
     coeffs = np.stack([q0, v0, 0.5 * deceleration], axis=-1)[None]

@@ -18,6 +18,14 @@ from .limits import LIMIT_TOLERANCE
 METHODS = ("linear", "cubic", "spline", "quintic", "lspb", "jerk_limited")
 MIN_STEP = 1e-12
 """s: the shortest segment of given times; 1 / h^2 of shorter ones can leave floating point."""
+CORE_RANGE = (1e-12, 1e12)
+"""The magnitudes plan() takes, in rad and s (`check_magnitudes`): positions, knot and start
+velocities and accelerations at most 1e12, times up to 1e12 s (steps of at least MIN_STEP),
+and max_velocity, max_acceleration and blend_acceleration within the range or inf. Beyond it
+the formulas' squares and inverses leave floating point (a 1e154 rad move squared, a 1e200 s
+segment's t^2, 1 / 1e-300 rad/s); within it a plan stretched to fit its limits lasts at most
+~1e73 s a segment, its unit-form terms stay below ~1e61 and its peak ratios' squares below
+~1e97, and segments beyond polynomial.LONG are computed in products that stay finite."""
 
 
 @dataclass(slots=True)
@@ -81,6 +89,12 @@ def check_input(positions, times, method, velocities, accelerations, via_velocit
     accelerating = start_acceleration is not None and bool(a_start.any())
     _check_method_inputs(method, v_knots, a_knots, pass_through, moving, accelerating)
     blend = _blend_acceleration(blend_acceleration, a_max, j) if method == "lspb" else None
+    if method != "jerk_limited":  # ruckig answers beyond the range itself (`jerk`)
+        check_magnitudes(dict(positions=q, velocities=v_knots, accelerations=a_knots),
+                         dict(start_velocity=(v_start, v_max) if moving else None,
+                              start_acceleration=(a_start, a_max) if accelerating else None),
+                         dict(max_velocity=v_max, max_acceleration=a_max,
+                              blend_acceleration=blend))
     steps = None if times is None else _time_steps(times, n)
     j_max = limit(max_jerk, j, "max_jerk") if method == "jerk_limited" else None
     return PlanInput(method, q, steps, v_max, a_max, blend, blend_acceleration is not None,
@@ -115,6 +129,48 @@ def start_value(value, j, field):
                               field=field)
     _check_finite(v[None], field)
     return v
+
+
+def check_magnitudes(knot_values, start_states, limits):
+    """TrajectoryError for a number beyond CORE_RANGE, or a start state beyond its limit.
+
+    knot_values {field: (N, J) or (J,) array, or None}: a magnitude above the range's top
+    ("invalid_input"); limits {field: (J,) or None}: one outside the range and not inf
+    ("invalid_input"); start_states {field: ((J,) state, (J,) its limit), or None}: one above
+    the top or its limit ("start_state": no stretch of time changes it, brake first). NaN and
+    inf were refused before. Limits as Python floats: a few joints check faster so.
+    """
+    low, high = CORE_RANGE
+    for field, values in knot_values.items():
+        if values is not None and not np.abs(values).max() <= high:
+            where = tuple(int(i) for i in np.argwhere(np.abs(values) > high)[0])
+            knot, k = (None,) + where if values.ndim == 1 else where
+            at = f"joint {k}" if knot is None else f"knot {knot}, joint {k}"
+            raise TrajectoryError(f"{field}: {at}: {values[where]:.6g} is beyond the core's "
+                                  f"range, magnitudes up to {high:g} (rad, s)", field=field,
+                                  index=knot, joint=k, value=float(values[where]), limit=high)
+    for field, limit in limits.items():
+        each = () if limit is None else limit.tolist()
+        if each and not (low <= min(each) and max(each) <= high):  # else: all within
+            for k, value in enumerate(each):
+                if not (low <= value <= high or value == math.inf):
+                    raise TrajectoryError(
+                        f"{field}: joint {k}: {value:.6g} is outside the core's range {low:g}.."
+                        f"{high:g} (or inf for unlimited)", field=field, joint=k, value=value,
+                        limit=low if value < low else high)
+    for field, state_limit in start_states.items():
+        if state_limit is None:
+            continue
+        state, limit = state_limit
+        bound = np.minimum(limit * (1 + LIMIT_TOLERANCE), high)
+        beyond = ~(np.abs(state) <= bound)
+        if beyond.any():
+            k = int(np.argmax(beyond))
+            raise TrajectoryError(f"{field}: joint {k}: {state[k]:.6g} is beyond {bound[k]:.6g} "
+                                  f"(its limit, or the core's range); no stretch of time changes "
+                                  f"a start state: brake first", reason="start_state",
+                                  field=field, joint=k, value=float(state[k]),
+                                  limit=float(bound[k]))
 
 
 def _knots(positions):
@@ -152,7 +208,7 @@ def _time_steps(times, n):
         raise TrajectoryError(f"times: expected {n} values (one per knot), got shape {t.shape}",
                               field="times")
     steps = t[1:] - t[:-1]
-    if t[0] == 0.0 and steps.min() >= MIN_STEP and math.isfinite(t[-1]):  # rising to a finite end
+    if t[0] == 0.0 and steps.min() >= MIN_STEP and t[-1] <= CORE_RANGE[1]:  # rising, in range
         return steps
     _check_finite(t, "times")
     if t[0] != 0.0:
@@ -167,6 +223,10 @@ def _time_steps(times, n):
         i = int(np.argmax(steps < MIN_STEP)) + 1
         raise TrajectoryError(f"times: knot {i}: {steps[i - 1]:.3g} s after knot {i - 1}, less "
                               f"than {MIN_STEP:g} s", field="times", index=i, value=float(t[i]))
+    if not t[-1] <= CORE_RANGE[1]:
+        raise TrajectoryError(f"times: knot {n - 1}: {t[-1]:.6g} s is beyond the core's "
+                              f"{CORE_RANGE[1]:g} s", reason="too_long", field="times",
+                              index=n - 1, value=float(t[-1]), limit=CORE_RANGE[1])
     return steps
 
 

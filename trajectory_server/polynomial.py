@@ -78,7 +78,7 @@ def time_coefficients(unit, h, v0=None, acc0=None):
     planes = np.empty(unit.shape)
     planes[0] = unit[0]
     inverse = 1.0 / h
-    long_segments = np.max(h) > LONG
+    long_segments = h.max() > LONG
     power = inverse  # 1/h^k, by repeated products (faster than numpy's pow)
     for k in range(1, len(unit)):
         if k == 1 and v0 is not None:
