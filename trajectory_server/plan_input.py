@@ -93,8 +93,9 @@ def check_input(positions, times, method, velocities, accelerations, via_velocit
         check_magnitudes(dict(positions=q, velocities=v_knots, accelerations=a_knots),
                          dict(start_velocity=(v_start, v_max) if moving else None,
                               start_acceleration=(a_start, a_max) if accelerating else None),
-                         dict(max_velocity=v_max, max_acceleration=a_max,
-                              blend_acceleration=blend))
+                         dict(max_velocity=None if max_velocity is None else v_max,
+                              max_acceleration=None if max_acceleration is None else a_max,
+                              blend_acceleration=None if blend_acceleration is None else blend))
     steps = None if times is None else _time_steps(times, n)
     j_max = limit(max_jerk, j, "max_jerk") if method == "jerk_limited" else None
     return PlanInput(method, q, steps, v_max, a_max, blend, blend_acceleration is not None,
@@ -135,10 +136,11 @@ def check_magnitudes(knot_values, start_states, limits):
     """TrajectoryError for a number beyond CORE_RANGE, or a start state beyond its limit.
 
     knot_values {field: (N, J) or (J,) array, or None}: a magnitude above the range's top
-    ("invalid_input"); limits {field: (J,) or None}: one outside the range and not inf
-    ("invalid_input"); start_states {field: ((J,) state, (J,) its limit), or None}: one above
-    the top or its limit ("start_state": no stretch of time changes it, brake first). NaN and
-    inf were refused before. Limits as Python floats: a few joints check faster so.
+    ("invalid_input"); limits {field: (J,), or None if not given}: one outside the range and
+    not inf ("invalid_input"); start_states {field: ((J,) state, (J,) its limit), or None}:
+    one above the top or its limit ("start_state": no stretch of time changes it, brake
+    first). NaN and inf were refused before. Limits as Python floats: a few joints check
+    faster so.
     """
     low, high = CORE_RANGE
     for field, values in knot_values.items():
@@ -149,7 +151,7 @@ def check_magnitudes(knot_values, start_states, limits):
             raise TrajectoryError(f"{field}: {at}: {values[where]:.6g} is beyond the core's "
                                   f"range, magnitudes up to {high:g} (rad, s)", field=field,
                                   index=knot, joint=k, value=float(values[where]), limit=high)
-    for field, limit in limits.items():
+    for field, limit in limits.items():  # None: not given (unlimited)
         each = () if limit is None else limit.tolist()
         if each and not (low <= min(each) and max(each) <= high):  # else: all within
             for k, value in enumerate(each):
