@@ -20,6 +20,7 @@ import ruckig
 
 from .errors import TrajectoryError
 from .limits import LIMIT_TOLERANCE
+from .plan_candidates import knot_times
 from .plan_durations import MIN_SEGMENT_DURATION
 from .plan_input import limit, start_value
 from .polynomial import PiecewisePolynomial, heuristic_via_velocities
@@ -108,13 +109,9 @@ def _knot_states(q, durations, v_max, a_max, j_max, v_knots, a_knots, via_veloci
 
 def _knot_times(segments):
     """(N, J) s: when each joint passes each knot, the sums of the segments' durations."""
-    knot_times = np.zeros((len(segments) + 1, len(segments[0].durations)))
     if len(segments) == 1:  # its durations are the sums: ~1.4 us of a list of rows and a sum
-        knot_times[1] = segments[0].durations
-    else:
-        knot_times[1:] = [segment.durations for segment in segments]
-        np.add.accumulate(knot_times[1:], axis=0, out=knot_times[1:])
-    return knot_times
+        return np.array([[0.0] * len(segments[0].durations), segments[0].durations])
+    return knot_times(np.array([segment.durations for segment in segments]))
 
 
 def _check_finite_limits(v_max, a_max, j_max):
